@@ -1,0 +1,29 @@
+//! # dmcf-core
+//!
+//! The model crate of dmcf-rs: fixed-radius neighbour search on a kiddo k-d tree, the
+//! continuous convolution ([`cconv::CConv`], equal to Open3D's `ContinuousConv`) and the
+//! antisymmetric continuous convolution ([`ascc::Ascc`]) that makes learned position
+//! corrections conserve linear momentum exactly (Prantl et al., NeurIPS 2022).
+//!
+//! Data path of a layer: [`neighbors::fixed_radius_search`] → [`stencil::Stencil`] (per-edge
+//! interpolation taps, CPU) → [`stencil::DeviceStencil`] (the taps as tensors on a device) →
+//! [`cconv::cconv`] / [`ascc::ascc`] (accumulate + GEMM in Burn tensor ops, differentiable on
+//! every backend).
+//!
+//! Shapes: positions `[N, 3]` as `[f32; 3]` rows (metres; unused dims 0 for 1D/2D), features
+//! `[N, C]`, kernels `[Kz, Ky, Kx, Cin, Cout]` (Open3D layout).
+
+pub mod ascc;
+pub mod cconv;
+pub mod device;
+pub mod error;
+pub mod filter;
+pub mod neighbors;
+pub mod stencil;
+
+pub use ascc::{ascc, Ascc, AsccConfig};
+pub use cconv::{cconv, CConv, CConvConfig};
+pub use error::ConfigError;
+pub use filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
+pub use neighbors::{fixed_radius_search, NeighborError, NeighborList, Point};
+pub use stencil::{DeviceStencil, IndexMode, Stencil};

@@ -1,0 +1,297 @@
+//! Fixed-radius neighbour search (method.md §2).
+//!
+//! Positions are `[N, 3]` rows (`[f32; 3]`, metres). A 1D or 2D problem leaves the unused
+//! coordinates at exactly 0: the search is the same 3D search, and the kernels of the layers
+//! simply have size 1 along the unused axes. This keeps one code path for every dimension.
+//!
+//! The result is a compact CSR structure ([`NeighborList`]) that every layer using the same
+//! (data set, query set, radius) shares: offsets per query, neighbour indices, relative
+//! positions `d = p − x` (neighbour minus centre) and `|d|²`.
+
+use kiddo::SquaredEuclidean;
+use kiddo::ImmutableKdTree;
+use rayon::prelude::*;
+use thiserror::Error;
+
+/// A point position, metres. Unused dimensions are 0.
+pub type Point = [f32; 3];
+
+/// Errors of the neighbour search.
+#[derive(Debug, Error, PartialEq)]
+pub enum NeighborError {
+    /// A coordinate is NaN or infinite.
+    #[error("{set} point {index} has a non-finite coordinate {value:?}")]
+    NonFinite {
+        /// `"data"` or `"query"`.
+        set: &'static str,
+        /// Row of the offending point.
+        index: usize,
+        /// The point.
+        value: Point,
+    },
+    /// The radius is not a positive finite number.
+    #[error("search radius must be positive and finite, got {0}")]
+    BadRadius(f32),
+    /// More data points than a `u32` index can address.
+    #[error("too many data points for u32 indices: {0}")]
+    TooManyPoints(usize),
+    /// The k-d tree could not be built.
+    #[error("k-d tree construction failed: {0}")]
+    Tree(String),
+}
+
+/// Neighbours of every query point within a fixed radius, in CSR layout.
+///
+/// For query `i` the neighbours are `indices[offsets[i]..offsets[i + 1]]`, sorted by data
+/// index (so the summation order of a layer does not depend on the tree's traversal).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NeighborList {
+    /// Search radius R, metres. Neighbours satisfy `|p − x|² ≤ R²` (inclusive).
+    pub radius: f32,
+    /// Whether data points at exactly the query's coordinates were dropped.
+    pub ignore_query_point: bool,
+    /// Number of data points M (the rows the indices address).
+    pub num_data: usize,
+    /// `[Nq + 1]` start of each query's neighbour run.
+    pub offsets: Vec<usize>,
+    /// `[E]` data-point index of each neighbour.
+    pub indices: Vec<u32>,
+    /// `[E]` relative position `d = p − x`, metres.
+    pub rel: Vec<Point>,
+    /// `[E]` squared distance `|d|²`, m².
+    pub dist2: Vec<f32>,
+}
+
+impl NeighborList {
+    /// Number of query points Nq.
+    pub fn num_queries(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// Total number of (query, neighbour) pairs E.
+    pub fn num_edges(&self) -> usize {
+        self.indices.len()
+    }
+
+    /// Range of edge ids of query `i`.
+    pub fn range(&self, i: usize) -> std::ops::Range<usize> {
+        self.offsets[i]..self.offsets[i + 1]
+    }
+
+    /// Neighbour count per query, `[Nq]`.
+    pub fn counts(&self) -> Vec<usize> {
+        self.offsets.windows(2).map(|w| w[1] - w[0]).collect()
+    }
+}
+
+/// Squared distance exactly as the layers see it: `d = p − x` in f32, `dx² + dy² + dz²`.
+#[inline]
+pub fn rel_and_dist2(p: &Point, x: &Point) -> (Point, f32) {
+    let d = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
+    (d, d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+}
+
+fn check_finite(set: &'static str, pts: &[Point]) -> Result<(), NeighborError> {
+    match pts.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        Some(index) => Err(NeighborError::NonFinite { set, index, value: pts[index] }),
+        None => Ok(()),
+    }
+}
+
+/// Fixed-radius search of `data` around every point of `queries`.
+///
+/// A k-d tree over `data` is queried in parallel over queries with a radius inflated by a few
+/// ulps; each candidate is then tested with [`rel_and_dist2`] against `R²` computed in f32, so
+/// ties at exactly R are decided by the same arithmetic the layers use (and symmetric:
+/// `j ∈ N(i) ⇔ i ∈ N(j)` when data = queries). With `ignore_query_point`, every data point whose
+/// coordinates equal the query's exactly is dropped (not only the point with the same index).
+pub fn fixed_radius_search(
+    data: &[Point],
+    queries: &[Point],
+    radius: f32,
+    ignore_query_point: bool,
+) -> Result<NeighborList, NeighborError> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(NeighborError::BadRadius(radius));
+    }
+    if data.len() > u32::MAX as usize {
+        return Err(NeighborError::TooManyPoints(data.len()));
+    }
+    check_finite("data", data)?;
+    check_finite("query", queries)?;
+    let r2 = radius * radius;
+    let per_query: Vec<Vec<u32>> = if data.is_empty() {
+        vec![Vec::new(); queries.len()]
+    } else {
+        let tree: ImmutableKdTree<f32, 3> =
+            ImmutableKdTree::new_from_slice(data).map_err(|e| NeighborError::Tree(format!("{e:?}")))?;
+        // The tree computes distances its own way; widen its radius so that no point our exact
+        // test accepts is missed, then filter exactly below.
+        let r2_wide = r2 * (1.0 + 1e-5) + f32::MIN_POSITIVE;
+        queries
+            .par_iter()
+            .map(|x| {
+                let found = tree.query(x).within::<SquaredEuclidean<f32>>(r2_wide).unsorted().execute();
+                let mut keep: Vec<u32> = found
+                    .into_iter()
+                    .map(|n| n.item)
+                    .filter(|&j| {
+                        let p = &data[j as usize];
+                        if ignore_query_point && p == x {
+                            return false;
+                        }
+                        rel_and_dist2(p, x).1 <= r2
+                    })
+                    .collect();
+                keep.sort_unstable();
+                keep
+            })
+            .collect()
+    };
+    Ok(assemble(data, queries, radius, ignore_query_point, per_query))
+}
+
+/// O(N·M) reference search with the same inclusion test; for tests and tiny sets.
+pub fn brute_force_search(
+    data: &[Point],
+    queries: &[Point],
+    radius: f32,
+    ignore_query_point: bool,
+) -> Result<NeighborList, NeighborError> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(NeighborError::BadRadius(radius));
+    }
+    check_finite("data", data)?;
+    check_finite("query", queries)?;
+    let r2 = radius * radius;
+    let per_query = queries
+        .iter()
+        .map(|x| {
+            (0..data.len() as u32)
+                .filter(|&j| {
+                    let p = &data[j as usize];
+                    !(ignore_query_point && p == x) && rel_and_dist2(p, x).1 <= r2
+                })
+                .collect()
+        })
+        .collect();
+    Ok(assemble(data, queries, radius, ignore_query_point, per_query))
+}
+
+fn assemble(
+    data: &[Point],
+    queries: &[Point],
+    radius: f32,
+    ignore_query_point: bool,
+    per_query: Vec<Vec<u32>>,
+) -> NeighborList {
+    let total: usize = per_query.iter().map(Vec::len).sum();
+    let mut offsets = Vec::with_capacity(queries.len() + 1);
+    let mut indices = Vec::with_capacity(total);
+    let mut rel = Vec::with_capacity(total);
+    let mut dist2 = Vec::with_capacity(total);
+    offsets.push(0);
+    for (x, nbrs) in queries.iter().zip(per_query) {
+        for j in nbrs {
+            let (d, d2) = rel_and_dist2(&data[j as usize], x);
+            indices.push(j);
+            rel.push(d);
+            dist2.push(d2);
+        }
+        offsets.push(indices.len());
+    }
+    NeighborList { radius, ignore_query_point, num_data: data.len(), offsets, indices, rel, dist2 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_points(rng: &mut ChaCha8Rng, n: usize, dims: usize, side: f32) -> Vec<Point> {
+        (0..n)
+            .map(|_| {
+                let mut p = [0.0; 3];
+                for c in p.iter_mut().take(dims) {
+                    *c = rng.gen_range(0.0..side);
+                }
+                p
+            })
+            .collect()
+    }
+
+    #[test]
+    fn equals_brute_force_on_random_sets() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for &(n, m, dims) in &[(300, 200, 3), (500, 500, 2), (200, 100, 1), (1, 5, 3), (0, 7, 3)] {
+            let data = random_points(&mut rng, n, dims, 1.0);
+            let queries = random_points(&mut rng, m, dims, 1.0);
+            for &ignore in &[false, true] {
+                let a = fixed_radius_search(&data, &queries, 0.15, ignore).unwrap();
+                let b = brute_force_search(&data, &queries, 0.15, ignore).unwrap();
+                assert_eq!(a, b, "n={n} m={m} dims={dims} ignore={ignore}");
+            }
+        }
+    }
+
+    #[test]
+    fn ties_at_exactly_r_are_included() {
+        // A lattice of spacing 0.25 and R = 0.5: the 2nd lattice neighbours lie at exactly R.
+        let mut data = Vec::new();
+        for i in 0..6 {
+            for j in 0..6 {
+                data.push([i as f32 * 0.25, j as f32 * 0.25, 0.0]);
+            }
+        }
+        let a = fixed_radius_search(&data, &data, 0.5, false).unwrap();
+        let b = brute_force_search(&data, &data, 0.5, false).unwrap();
+        assert_eq!(a, b);
+        // Point (1.0, 1.0) (index 4*6+4) sees (0.5, 1.0) at exactly R.
+        let i = 4 * 6 + 4;
+        let nb = &a.indices[a.range(i)];
+        assert!(nb.contains(&(2 * 6 + 4)));
+        assert!(a.dist2.iter().any(|&d2| d2 == 0.25));
+    }
+
+    #[test]
+    fn ignore_query_point_drops_every_coincident_point() {
+        let data = vec![[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.1, 0.0, 0.0]];
+        let queries = vec![[0.0, 0.0, 0.0]];
+        let a = fixed_radius_search(&data, &queries, 0.2, true).unwrap();
+        assert_eq!(a.indices, vec![2]);
+        let b = fixed_radius_search(&data, &queries, 0.2, false).unwrap();
+        assert_eq!(b.indices, vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn symmetric_on_one_set() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let pts = random_points(&mut rng, 800, 3, 1.0);
+        let nl = fixed_radius_search(&pts, &pts, 0.12, true).unwrap();
+        for i in 0..pts.len() {
+            for &j in &nl.indices[nl.range(i)] {
+                assert!(nl.indices[nl.range(j as usize)].contains(&(i as u32)));
+            }
+        }
+    }
+
+    #[test]
+    fn coincident_cluster() {
+        let pts = vec![[0.5f32, 0.5, 0.5]; 2000];
+        let nl = fixed_radius_search(&pts, &pts, 0.1, false).unwrap();
+        assert_eq!(nl.num_edges(), 2000 * 2000);
+        let nl = fixed_radius_search(&pts, &pts, 0.1, true).unwrap();
+        assert_eq!(nl.num_edges(), 0);
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let pts = vec![[0.0, f32::NAN, 0.0]];
+        assert!(matches!(
+            fixed_radius_search(&pts, &[[0.0; 3]], 0.1, false),
+            Err(NeighborError::NonFinite { set: "data", index: 0, .. })
+        ));
+        assert_eq!(fixed_radius_search(&[], &[], 0.0, false), Err(NeighborError::BadRadius(0.0)));
+    }
+}

@@ -1,0 +1,275 @@
+//! The layer data path: neighbour CSR → per-edge interpolation taps → accumulate → GEMM.
+//!
+//! A [`Stencil`] is the CPU-side list of *taps*: for every (query `i`, neighbour `j`) edge and
+//! every kernel cell `k` the edge touches, the weight `window(|d|²/R²) · interp_k(d)`. It
+//! depends only on geometry (positions carry no gradient), so it is built once per step per
+//! (neighbour list, filter geometry, window) and shared by every layer with that geometry.
+//! A [`DeviceStencil`] holds the same taps as Burn tensors on one device.
+//!
+//! The convolution itself ([`conv_taps`]) is written in plain Burn tensor ops so it runs and
+//! differentiates on every backend:
+//! - *im2col* (`Cin ≤ Cout`): `A[i·K + k, :] += w · f[j, :]`, then `out = A[N, K·Cin] · W[K·Cin, Cout]`;
+//! - *transposed* (`Cin > Cout`): `H = f · W'[Cin, K·Cout]`, then `out[i, :] += w · H[j·K + k, :]`.
+//!
+//! Both do the same GEMM; the per-tap work and the intermediate scale with `min(Cin, Cout)`.
+
+use std::cell::OnceCell;
+
+use burn::tensor::{DType, Device, IndexingUpdateOp, Int, Tensor, TensorData};
+use rayon::prelude::*;
+
+use crate::filter::{FilterGeometry, Window};
+use crate::neighbors::NeighborList;
+
+/// Interpolation taps of one neighbour list under one filter geometry (CPU).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stencil {
+    /// Number of query (output) points N.
+    pub num_queries: usize,
+    /// Number of data (input) points M.
+    pub num_sources: usize,
+    /// Number of kernel cells K = Kz·Ky·Kx.
+    pub kernel_volume: usize,
+    /// `[T]` query row of each tap (taps are grouped by query, ascending).
+    pub query: Vec<u32>,
+    /// `[T]` data row of each tap.
+    pub source: Vec<u32>,
+    /// `[T]` flat kernel cell of each tap.
+    pub cell: Vec<u32>,
+    /// `[T]` window · interpolation weight.
+    pub weight: Vec<f32>,
+    /// `[N]` sum of the window over each query's neighbours (the `normalize` divisor).
+    pub importance_sum: Vec<f32>,
+}
+
+impl Stencil {
+    /// Taps of every edge of `neighbors` under `geometry`, weighted by `window(|d|² / R²)` with R
+    /// the search radius. Parallel over queries.
+    pub fn new(neighbors: &NeighborList, geometry: &FilterGeometry, window: Window) -> Self {
+        let r2 = neighbors.radius * neighbors.radius;
+        let n = neighbors.num_queries();
+        const BLOCK: usize = 512;
+        let blocks: Vec<_> = (0..n.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let mut out = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                    let mut sum = 0.0f32;
+                    for e in neighbors.range(i) {
+                        let importance = window.eval(neighbors.dist2[e] / r2);
+                        sum += importance;
+                        for (cell, w) in geometry.taps(neighbors.rel[e], importance).iter() {
+                            out.0.push(i as u32);
+                            out.1.push(neighbors.indices[e]);
+                            out.2.push(cell);
+                            out.3.push(w);
+                        }
+                    }
+                    out.4.push(sum);
+                }
+                out
+            })
+            .collect();
+        let total: usize = blocks.iter().map(|b| b.0.len()).sum();
+        let mut s = Stencil {
+            num_queries: n,
+            num_sources: neighbors.num_data,
+            kernel_volume: geometry.volume(),
+            query: Vec::with_capacity(total),
+            source: Vec::with_capacity(total),
+            cell: Vec::with_capacity(total),
+            weight: Vec::with_capacity(total),
+            importance_sum: Vec::with_capacity(n),
+        };
+        for (q, src, cell, w, imp) in blocks {
+            s.query.extend(q);
+            s.source.extend(src);
+            s.cell.extend(cell);
+            s.weight.extend(w);
+            s.importance_sum.extend(imp);
+        }
+        s
+    }
+
+    /// Number of taps T.
+    pub fn num_taps(&self) -> usize {
+        self.weight.len()
+    }
+
+    /// `[N, K]` row-major: per query, the sum of its taps' weights in each kernel cell
+    /// (`Σ_j a_ij · interp(d_ij)`, the geometry of the ASCC centre term).
+    pub fn cell_sums(&self) -> Vec<f32> {
+        let k = self.kernel_volume;
+        let mut out = vec![0.0f32; self.num_queries * k];
+        for t in 0..self.num_taps() {
+            out[self.query[t] as usize * k + self.cell[t] as usize] += self.weight[t];
+        }
+        out
+    }
+}
+
+/// How the per-tap gather and scatter-add are expressed in tensor ops.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IndexMode {
+    /// `select` / `select_assign(Add)` with 1D indices: least memory; used on CPU backends.
+    Select,
+    /// `gather` / `scatter(Add)` with indices expanded over channels: used on GPU backends,
+    /// where `select_assign(Add)` with repeated indices was measured wrong from ~100k rows.
+    GatherScatter,
+}
+
+impl IndexMode {
+    /// The mode for a device: [`IndexMode::Select`] on NdArray, [`IndexMode::GatherScatter`]
+    /// elsewhere.
+    pub fn for_device(device: &Device) -> Self {
+        if crate::device::is_ndarray(device) {
+            IndexMode::Select
+        } else {
+            IndexMode::GatherScatter
+        }
+    }
+}
+
+/// A [`Stencil`] uploaded to one device, in one float dtype.
+#[derive(Debug)]
+pub struct DeviceStencil {
+    pub num_queries: usize,
+    pub num_sources: usize,
+    pub kernel_volume: usize,
+    pub index_mode: IndexMode,
+    /// `[T]` query row of each tap.
+    query: Tensor<1, Int>,
+    /// `[T]` data row of each tap.
+    source: Tensor<1, Int>,
+    /// `[T]` kernel cell of each tap.
+    cell: Tensor<1, Int>,
+    /// `[T, 1]` tap weight.
+    weight: Tensor<2>,
+    /// `[N, 1]` `1 / importance_sum` (1 where the sum is 0: the output is 0 there anyway).
+    inv_importance: Tensor<2>,
+    cell_sums_host: Option<Vec<f32>>,
+    cell_sums: OnceCell<Tensor<2>>,
+    dtype: DType,
+    device: Device,
+}
+
+fn int_tensor(v: &[u32], device: &Device) -> Tensor<1, Int> {
+    let data: Vec<i64> = v.iter().map(|&x| x as i64).collect();
+    Tensor::from_data(TensorData::new(data, [v.len()]), device)
+}
+
+fn float_tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device, dtype: DType) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(v, shape), (device, dtype))
+}
+
+impl DeviceStencil {
+    /// Uploads `stencil` to `device` with float tensors of `dtype` (F32, or F64 for checks).
+    pub fn new(stencil: &Stencil, device: &Device, dtype: DType) -> Self {
+        let t = stencil.num_taps();
+        let inv: Vec<f32> =
+            stencil.importance_sum.iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
+        DeviceStencil {
+            num_queries: stencil.num_queries,
+            num_sources: stencil.num_sources,
+            kernel_volume: stencil.kernel_volume,
+            index_mode: IndexMode::for_device(device),
+            query: int_tensor(&stencil.query, device),
+            source: int_tensor(&stencil.source, device),
+            cell: int_tensor(&stencil.cell, device),
+            weight: float_tensor(stencil.weight.clone(), [t, 1], device, dtype),
+            inv_importance: float_tensor(inv, [stencil.num_queries, 1], device, dtype),
+            cell_sums_host: Some(stencil.cell_sums()),
+            cell_sums: OnceCell::new(),
+            dtype,
+            device: device.clone(),
+        }
+    }
+
+    /// Overrides the index mode (to test both on one backend).
+    pub fn with_index_mode(mut self, mode: IndexMode) -> Self {
+        self.index_mode = mode;
+        self
+    }
+
+    /// Number of taps T.
+    pub fn num_taps(&self) -> usize {
+        self.weight.dims()[0]
+    }
+
+    /// The device the taps live on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// `[N, 1]` reciprocal of the per-query window sum.
+    pub fn inv_importance(&self) -> Tensor<2> {
+        self.inv_importance.clone()
+    }
+
+    /// `[N, K]` per-query, per-cell tap weight sums (see [`Stencil::cell_sums`]).
+    pub fn cell_sums(&self) -> Tensor<2> {
+        self.cell_sums
+            .get_or_init(|| {
+                let host = self.cell_sums_host.clone().unwrap_or_default();
+                float_tensor(host, [self.num_queries, self.kernel_volume], &self.device, self.dtype)
+            })
+            .clone()
+    }
+
+    /// `out[dst[t], :] += weight[t] · src[src_idx[t], :]` over all taps; `out` has `rows` rows.
+    fn accumulate(
+        &self,
+        src: Tensor<2>,
+        src_idx: Tensor<1, Int>,
+        dst_idx: Tensor<1, Int>,
+        rows: usize,
+    ) -> Tensor<2> {
+        let channels = src.dims()[1];
+        let zeros = Tensor::<2>::zeros([rows, channels], (&src.device(), src.dtype()));
+        let weight = self.weight.clone();
+        match self.index_mode {
+            IndexMode::Select => {
+                let vals = src.select(0, src_idx) * weight;
+                zeros.select_assign(0, dst_idx, vals, IndexingUpdateOp::Add)
+            }
+            IndexMode::GatherScatter => {
+                let t = self.num_taps();
+                let expand = |idx: Tensor<1, Int>| idx.reshape([t, 1]).repeat_dim(1, channels);
+                let vals = src.gather(0, expand(src_idx)) * weight;
+                zeros.scatter(0, expand(dst_idx), vals, IndexingUpdateOp::Add)
+            }
+        }
+    }
+}
+
+/// The tap-weighted convolution without bias or normalisation:
+/// `out_i = Σ_{taps (i, j, k, w)} w · W[k]ᵀ f_j`.
+///
+/// * `features` — `[M, Cin]` input features of the data points.
+/// * `kernel` — `[K, Cin, Cout]`, the `[Kz, Ky, Kx, Cin, Cout]` kernel with its spatial axes
+///   flattened (cell `z·Ky·Kx + y·Kx + x`).
+/// * returns `[N, Cout]`.
+pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil) -> Tensor<2> {
+    let [m, cin] = features.dims();
+    let [kv, kcin, cout] = kernel.dims();
+    assert_eq!(kv, stencil.kernel_volume, "kernel has {kv} cells, stencil {}", stencil.kernel_volume);
+    assert_eq!(kcin, cin, "kernel expects {kcin} input channels, features have {cin}");
+    assert_eq!(m, stencil.num_sources, "features have {m} rows, the neighbour list {} data points", stencil.num_sources);
+    let n = stencil.num_queries;
+    if stencil.num_taps() == 0 {
+        return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
+    }
+    let k = kv as i64;
+    if cin <= cout {
+        // im2col: A[i·K + k, :] += w · f[j, :]
+        let dst = stencil.query.clone().mul_scalar(k) + stencil.cell.clone();
+        let a = stencil.accumulate(features, stencil.source.clone(), dst, n * kv);
+        a.reshape([n, kv * cin]).matmul(kernel.reshape([kv * cin, cout]))
+    } else {
+        // transposed: H[j·K + k, :] = W[k]ᵀ f_j, then out[i, :] += w · H[j·K + k, :]
+        let w_t = kernel.swap_dims(0, 1).reshape([cin, kv * cout]);
+        let h = features.matmul(w_t).reshape([m * kv, cout]);
+        let src = stencil.source.clone().mul_scalar(k) + stencil.cell.clone();
+        stencil.accumulate(h, src, stencil.query.clone(), n)
+    }
+}
