@@ -116,7 +116,7 @@ impl AsccConfig {
     /// itself, searched with `ignore_query_point` (self excluded).
     pub fn stencil(&self, neighbors: &NeighborList) -> Stencil {
         assert!(neighbors.ignore_query_point, "ASCC needs a neighbour list that excludes the query point");
-        Stencil::new(neighbors, &self.geometry(), self.window)
+        Stencil::new_mirrored(neighbors, &self.geometry(), self.window)
     }
 
     /// A layer with `W_h ~ U(−0.05, 0.05)`.
@@ -182,4 +182,193 @@ pub fn ascc(features: Tensor<2>, kernel: Tensor<5>, stencil: &DeviceStencil) -> 
     let m = stencil.cell_sums().matmul(flat.reshape([kv, cin * cout])).reshape([n, cin, cout]);
     let centre_term = (features.reshape([n, cin, 1]) * m).sum_dim(1).reshape([n, cout]);
     conv_term + centre_term
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbors::{fixed_radius_search, Point};
+    use crate::stencil::IndexMode;
+    use crate::testing::*;
+    use burn::tensor::DType;
+    use rand::Rng;
+
+    fn config(dims: usize, cin: usize, cout: usize, r: f32) -> AsccConfig {
+        let mut cfg = AsccConfig::new(cin, cout, r);
+        cfg.kernel_size = match dims {
+            1 => [1, 8, 1],
+            2 => [1, 8, 8],
+            _ => [6, 6, 6],
+        };
+        cfg
+    }
+
+    /// Output `[N, Cout]` of a random ASCC (`W_h ~ U(−1, 1)`) on `pts` with N(0, 1) features.
+    fn run(cfg: &AsccConfig, pts: &[Point], seed: u64, device: &Device) -> Vec<f64> {
+        let mut rng = rng(seed);
+        let half: Vec<f64> =
+            (0..cfg.half_kernel_shape().iter().product()).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let layer = Ascc::from_half_kernel(cfg.clone(), from_values(half, cfg.half_kernel_shape(), device, DType::F32))
+            .unwrap();
+        let nl = fixed_radius_search(pts, pts, cfg.radius, true).unwrap();
+        let st = DeviceStencil::new(&cfg.stencil(&nl), device, DType::F32);
+        let f = normal_tensor(&mut rng, vec![pts.len(), cfg.in_channels], device, DType::F32);
+        values(layer.forward(f, &st))
+    }
+
+    /// max over channels of `|Σ_i out_i| / Σ_i |out_i|` (0 where the output is all zero).
+    fn column_sum_ratio(out: &[f64], cout: usize) -> f64 {
+        (0..cout)
+            .map(|c| {
+                let (s, a) = out.chunks_exact(cout).fold((0.0, 0.0), |(s, a), row| (s + row[c], a + row[c].abs()));
+                if a == 0.0 {
+                    assert_eq!(s, 0.0);
+                    0.0
+                } else {
+                    s.abs() / a
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn full_kernel_is_point_antisymmetric() {
+        #[allow(deprecated)]
+        let device = Device::ndarray();
+        for (k, axis) in [([6, 6, 6], 1), ([1, 8, 8], 1), ([1, 8, 1], 1), ([4, 4, 6], 2), ([2, 3, 3], 0)] {
+            let mut cfg = AsccConfig::new(2, 3, 0.1);
+            cfg.kernel_size = k;
+            cfg.sym_axis = axis;
+            let g = values(cfg.init(&device).kernel());
+            let [kz, ky, kx] = k;
+            let idx = |z: usize, y: usize, x: usize, c: usize| (((z * ky + y) * kx + x) * 6) + c;
+            for z in 0..kz {
+                for y in 0..ky {
+                    for x in 0..kx {
+                        for c in 0..6 {
+                            assert_eq!(g[idx(z, y, x, c)], -g[idx(kz - 1 - z, ky - 1 - y, kx - 1 - x, c)]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn momentum_is_conserved_on_random_sets() {
+        #[allow(deprecated)]
+        let device = Device::ndarray();
+        let mut rng = rng(20);
+        let mut seed = 100;
+        for dims in 1..=3 {
+            let r = 0.05;
+            let cfg = config(dims, 4, 3, r);
+            let mut sets: Vec<(String, Vec<Point>)> = Vec::new();
+            for &n in &[2usize, 37, 3000, 100_000] {
+                if n == 2 {
+                    // Two points closer than R.
+                    let mut p = [[0.0f32; 3]; 2];
+                    for &a in active_axes(dims) {
+                        p[1][a] = rng.gen_range(-0.02..0.02);
+                    }
+                    sets.push(("pair".into(), p.to_vec()));
+                    continue;
+                }
+                sets.push((format!("uniform {n}"), uniform(&mut rng, n, dims, side_for(n, dims, r, 30.0))));
+            }
+            sets.push(("clustered 2000".into(), clustered(&mut rng, 2000, dims, 0.02)));
+            sets.push(("coincident 500".into(), vec![[0.3, 0.2, 0.1]; 500]));
+            let mut half_coincident = uniform(&mut rng, 400, dims, side_for(400, dims, r, 20.0));
+            for i in 0..200 {
+                half_coincident[i] = half_coincident[399 - i % 7];
+            }
+            sets.push(("half coincident 400".into(), half_coincident));
+            for (name, pts) in sets {
+                seed += 1;
+                let out = run(&cfg, &pts, seed, &device);
+                let ratio = column_sum_ratio(&out, 3);
+                eprintln!("{dims}D {name}: column-sum ratio {ratio:e}");
+                assert!(ratio <= 1e-6, "{dims}D {name}: |Σ out| / Σ |out| = {ratio:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut rng = rng(21);
+        for dims in 1..=3 {
+            for &(cin, cout) in &[(3, 2), (2, 4)] {
+                for mode in [IndexMode::Select, IndexMode::GatherScatter] {
+                    let r = 0.1;
+                    let n = 50;
+                    let pts = uniform(&mut rng, n, dims, side_for(n, dims, r, 10.0));
+                    let cfg = config(dims, cin, cout, r);
+                    let nl = fixed_radius_search(&pts, &pts, r, true).unwrap();
+                    let st = cfg.stencil(&nl);
+                    let hs = cfg.half_kernel_shape();
+                    let gen = |rng: &mut rand_chacha::ChaCha8Rng, k: usize| -> Vec<f64> {
+                        (0..k).map(|_| rng.gen_range(-1.0..1.0)).collect()
+                    };
+                    let inputs = vec![gen(&mut rng, n * cin), gen(&mut rng, hs.iter().product())];
+                    let forward = |dev: &Device, t: Vec<Tensor<1>>| {
+                        let s = DeviceStencil::new(&st, dev, DType::F64).with_index_mode(mode);
+                        let [f, h]: [Tensor<1>; 2] = t.try_into().unwrap();
+                        ascc(f.reshape([n, cin]), antisymmetric_kernel(h.reshape(hs), cfg.sym_axis), &s)
+                    };
+                    let worst = gradient_check(&inputs, &forward, 12, 98);
+                    assert!(worst < 1e-8, "{dims}D {cin}->{cout} {mode:?}: gradient error {worst:e}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn translation_invariant_and_permutation_equivariant() {
+        #[allow(deprecated)]
+        let device = Device::ndarray();
+        let mut rng = rng(22);
+        for dims in 1..=3 {
+            let (n, r) = (1200, 0.05);
+            let cfg = config(dims, 5, 3, r);
+            let pts = uniform(&mut rng, n, dims, side_for(n, dims, r, 30.0));
+            let base = run(&cfg, &pts, 7, &device);
+            let mut shift = [0.0f32; 3];
+            for &a in active_axes(dims) {
+                let s = &mut shift[a];
+                *s = rng.gen_range(-3.0..3.0);
+            }
+            let moved: Vec<Point> = pts.iter().map(|p| [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]]).collect();
+            let err = normwise(&run(&cfg, &moved, 7, &device), &base);
+            assert!(err < 1e-4, "{dims}D: translation changed the output by {err:e}");
+
+            // Permuting the points permutes the outputs (features permuted with them).
+            let mut perm: Vec<usize> = (0..n).collect();
+            rand::seq::SliceRandom::shuffle(&mut perm[..], &mut rng);
+            let mut frng = crate::testing::rng(5);
+            let feats = normal_tensor(&mut frng, vec![n, 5], &device, DType::F32);
+            let fv = values(feats.clone());
+            let layer = cfg.init(&device);
+            let eval = |p: &[Point], f: Tensor<2>| {
+                let nl = fixed_radius_search(p, p, r, true).unwrap();
+                values(layer.forward(f, &DeviceStencil::new(&cfg.stencil(&nl), &device, DType::F32)))
+            };
+            let out = eval(&pts, feats);
+            let pts_p: Vec<Point> = perm.iter().map(|&i| pts[i]).collect();
+            let fp: Vec<f64> = perm.iter().flat_map(|&i| fv[i * 5..(i + 1) * 5].to_vec()).collect();
+            let out_p = eval(&pts_p, from_values(fp, [n, 5], &device, DType::F32));
+            let expected: Vec<f64> = perm.iter().flat_map(|&i| out[i * 3..(i + 1) * 3].to_vec()).collect();
+            let err = normwise(&out_p, &expected);
+            assert!(err < 1e-5, "{dims}D: permutation changed the output by {err:e}");
+        }
+    }
+
+    #[test]
+    fn bad_config_names_the_field() {
+        let mut cfg = AsccConfig::new(2, 3, 0.1);
+        cfg.kernel_size = [5, 5, 5];
+        assert_eq!(cfg.validate().unwrap_err().field, "kernel_size");
+        cfg.kernel_size = [6, 6, 6];
+        cfg.sym_axis = 3;
+        assert_eq!(cfg.validate().unwrap_err().field, "sym_axis");
+    }
 }

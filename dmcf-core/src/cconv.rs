@@ -198,3 +198,138 @@ pub fn cconv(
         None => out,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbors::{fixed_radius_search, Point};
+    use crate::stencil::IndexMode;
+    use crate::testing::*;
+    use burn::tensor::DType;
+    use rand::Rng;
+
+    fn kernel_for(dims: usize) -> [usize; 3] {
+        match dims {
+            1 => [1, 8, 1],
+            2 => [1, 8, 8],
+            _ => [4, 4, 4],
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut rng = rng(10);
+        for dims in 1..=3 {
+            for &(cin, cout) in &[(2, 4), (5, 2)] {
+                for &normalize in &[false, true] {
+                    for mode in [IndexMode::Select, IndexMode::GatherScatter] {
+                        let r = 0.1;
+                        let side = side_for(60, dims, r, 12.0);
+                        let data = uniform(&mut rng, 60, dims, side);
+                        let queries = uniform(&mut rng, 40, dims, side);
+                        let mut cfg = CConvConfig::new(cin, cout, r);
+                        cfg.kernel_size = kernel_for(dims);
+                        cfg.normalize = normalize;
+                        let nl = fixed_radius_search(&data, &queries, r, false).unwrap();
+                        let st = cfg.stencil(&nl);
+                        let kv: usize = cfg.kernel_size.iter().product();
+                        let [kz, ky, kx] = cfg.kernel_size;
+                        let gen = |rng: &mut rand_chacha::ChaCha8Rng, n: usize| -> Vec<f64> {
+                            (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect()
+                        };
+                        let inputs = vec![gen(&mut rng, 60 * cin), gen(&mut rng, kv * cin * cout), gen(&mut rng, cout)];
+                        let forward = |dev: &Device, t: Vec<Tensor<1>>| {
+                            let s = DeviceStencil::new(&st, dev, DType::F64).with_index_mode(mode);
+                            let [f, k, b]: [Tensor<1>; 3] = t.try_into().unwrap();
+                            cconv(f.reshape([60, cin]), k.reshape([kz, ky, kx, cin, cout]), Some(b), &s, normalize)
+                        };
+                        let worst = gradient_check(&inputs, &forward, 12, 99);
+                        assert!(
+                            worst < 1e-8,
+                            "dims {dims} {cin}->{cout} normalize {normalize} {mode:?}: gradient error {worst:e}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Output of a random CConv on (data, queries) with features `feats` `[M, Cin]`.
+    fn run(layer: &CConv, data: &[Point], queries: &[Point], feats: Vec<f64>, device: &Device) -> Vec<f64> {
+        let cin = layer.config.in_channels;
+        let nl = fixed_radius_search(data, queries, layer.config.radius, false).unwrap();
+        let st = DeviceStencil::new(&layer.config.stencil(&nl), device, DType::F32);
+        let f = from_values(feats, [data.len(), cin], device, DType::F32);
+        values(layer.forward(f, &st))
+    }
+
+    #[test]
+    fn translation_invariant_and_permutation_equivariant() {
+        #[allow(deprecated)]
+        let device = Device::ndarray();
+        let mut rng = rng(11);
+        for dims in 1..=3 {
+            let (m, n, cin, cout, r) = (1500, 700, 3, 6, 0.05);
+            let mut cfg = CConvConfig::new(cin, cout, r);
+            cfg.kernel_size = kernel_for(dims);
+            let layer = cfg.init(&device);
+            let side = side_for(m, dims, r, 30.0);
+            let data = uniform(&mut rng, m, dims, side);
+            let queries = uniform(&mut rng, n, dims, side);
+            let feats: Vec<f64> = (0..m * cin).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let base = run(&layer, &data, &queries, feats.clone(), &device);
+
+            // Translation: every point moved by the same vector.
+            let mut shift = [0.0f32; 3];
+            for &a in active_axes(dims) {
+                let s = &mut shift[a];
+                *s = rng.gen_range(-3.0..3.0);
+            }
+            let mv = |p: &Point| [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]];
+            let data_t: Vec<Point> = data.iter().map(mv).collect();
+            let queries_t: Vec<Point> = queries.iter().map(mv).collect();
+            let moved = run(&layer, &data_t, &queries_t, feats.clone(), &device);
+            let err = normwise(&moved, &base);
+            assert!(err < 1e-4, "dims {dims}: translation changed the output by {err:e} (normwise)");
+
+            // Permutation of both sets: outputs follow the query permutation.
+            let mut pd: Vec<usize> = (0..m).collect();
+            let mut pq: Vec<usize> = (0..n).collect();
+            rand::seq::SliceRandom::shuffle(&mut pd[..], &mut rng);
+            rand::seq::SliceRandom::shuffle(&mut pq[..], &mut rng);
+            let data_p: Vec<Point> = pd.iter().map(|&i| data[i]).collect();
+            let queries_p: Vec<Point> = pq.iter().map(|&i| queries[i]).collect();
+            let feats_p: Vec<f64> = pd.iter().flat_map(|&i| feats[i * cin..(i + 1) * cin].to_vec()).collect();
+            let permuted = run(&layer, &data_p, &queries_p, feats_p, &device);
+            let expected: Vec<f64> = pq.iter().flat_map(|&i| base[i * cout..(i + 1) * cout].to_vec()).collect();
+            let err = normwise(&permuted, &expected);
+            assert!(err < 1e-5, "dims {dims}: permutation changed the output by {err:e} (normwise)");
+        }
+    }
+
+    #[test]
+    fn empty_neighbourhoods_give_the_bias() {
+        #[allow(deprecated)]
+        let device = Device::ndarray();
+        let cfg = CConvConfig::new(2, 3, 0.1);
+        let layer = cfg.init(&device);
+        let b = Tensor::<1>::from_floats([0.5, -1.0, 2.0], &device);
+        let layer = CConv::from_tensors(cfg, layer.kernel.val(), Some(b)).unwrap();
+        let out = run(&layer, &[[5.0, 5.0, 5.0]], &[[0.0; 3], [1.0, 0.0, 0.0]], vec![1.0, 1.0], &device);
+        assert_eq!(out, vec![0.5, -1.0, 2.0, 0.5, -1.0, 2.0]);
+        let out = run(&layer, &[], &[[0.0; 3]], vec![], &device);
+        assert_eq!(out, vec![0.5, -1.0, 2.0]);
+    }
+
+    #[test]
+    fn bad_config_names_the_field() {
+        let mut cfg = CConvConfig::new(2, 3, 0.1);
+        cfg.kernel_size = [0, 4, 4];
+        assert_eq!(cfg.validate().unwrap_err().field, "kernel_size");
+        let cfg = CConvConfig::new(2, 3, -1.0);
+        assert_eq!(cfg.validate().unwrap_err().field, "radius");
+        let e = toml::from_str::<CConvConfig>("in_channels = 1\nout_channels = 2\nradius = 0.1\nkernal_size = [4, 4, 4]\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("kernal_size"), "{e}");
+    }
+}

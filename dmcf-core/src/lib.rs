@@ -20,6 +20,8 @@ pub mod error;
 pub mod filter;
 pub mod neighbors;
 pub mod stencil;
+#[cfg(test)]
+pub(crate) mod testing;
 
 pub use ascc::{ascc, Ascc, AsccConfig};
 pub use cconv::{cconv, CConv, CConvConfig};

@@ -46,7 +46,22 @@ impl Stencil {
     /// Taps of every edge of `neighbors` under `geometry`, weighted by `window(|d|² / R²)` with R
     /// the search radius. Parallel over queries.
     pub fn new(neighbors: &NeighborList, geometry: &FilterGeometry, window: Window) -> Self {
+        Self::build(neighbors, geometry, window, false)
+    }
+
+    /// Like [`Stencil::new`] for a point set with itself, with the taps of every edge `(i, j)`,
+    /// `j < i`, set to the point reflection of the taps of `(j, i)`: cell `k` ↦ `K − 1 − k`,
+    /// same weight. For an odd mapping and linear interpolation this is what exact arithmetic
+    /// gives anyway; doing it explicitly makes an antisymmetric kernel see `G(d_ji) = −G(d_ij)`
+    /// bit for bit, so the ASCC's momentum error is summation round-off only.
+    pub fn new_mirrored(neighbors: &NeighborList, geometry: &FilterGeometry, window: Window) -> Self {
+        assert_eq!(neighbors.num_data, neighbors.num_queries(), "a mirrored stencil needs one point set");
+        Self::build(neighbors, geometry, window, true)
+    }
+
+    fn build(neighbors: &NeighborList, geometry: &FilterGeometry, window: Window, mirrored: bool) -> Self {
         let r2 = neighbors.radius * neighbors.radius;
+        let last_cell = geometry.volume() as u32 - 1;
         let n = neighbors.num_queries();
         const BLOCK: usize = 512;
         let blocks: Vec<_> = (0..n.div_ceil(BLOCK))
@@ -58,10 +73,14 @@ impl Stencil {
                     for e in neighbors.range(i) {
                         let importance = window.eval(neighbors.dist2[e] / r2);
                         sum += importance;
-                        for (cell, w) in geometry.taps(neighbors.rel[e], importance).iter() {
+                        let j = neighbors.indices[e];
+                        let d = neighbors.rel[e];
+                        let mirror = mirrored && (j as usize) < i;
+                        let taps = if mirror { geometry.taps([-d[0], -d[1], -d[2]], importance) } else { geometry.taps(d, importance) };
+                        for (cell, w) in taps.iter() {
                             out.0.push(i as u32);
-                            out.1.push(neighbors.indices[e]);
-                            out.2.push(cell);
+                            out.1.push(j);
+                            out.2.push(if mirror { last_cell - cell } else { cell });
                             out.3.push(w);
                         }
                     }
@@ -271,5 +290,60 @@ pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil
         let h = features.matmul(w_t).reshape([m * kv, cout]);
         let src = stencil.source.clone().mul_scalar(k) + stencil.cell.clone();
         stencil.accumulate(h, src, stencil.query.clone(), n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::{CoordinateMapping, Interpolation};
+    use crate::neighbors::fixed_radius_search;
+    use crate::testing::{rng, side_for, uniform};
+
+    fn geometry() -> FilterGeometry {
+        FilterGeometry {
+            kernel_size: [6, 6, 6],
+            extent: 0.2,
+            mapping: CoordinateMapping::BallToCubeVolumePreserving,
+            interpolation: Interpolation::Linear,
+            align_corners: true,
+            offset: [0.0; 3],
+        }
+    }
+
+    /// Taps of edge (i, j) as a sorted list of (cell, weight bits).
+    fn taps_of(s: &Stencil, i: u32, j: u32) -> Vec<(u32, u32)> {
+        let mut v: Vec<_> = (0..s.num_taps())
+            .filter(|&t| s.query[t] == i && s.source[t] == j)
+            .map(|t| (s.cell[t], s.weight[t].to_bits()))
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn mirrored_taps_are_exact_reflections_and_close_to_direct_ones() {
+        let mut r = rng(3);
+        let pts = uniform(&mut r, 300, 3, side_for(300, 3, 0.1, 20.0));
+        let nl = fixed_radius_search(&pts, &pts, 0.1, true).unwrap();
+        let direct = Stencil::new(&nl, &geometry(), Window::Peak);
+        let mirrored = Stencil::new_mirrored(&nl, &geometry(), Window::Peak);
+        let k = geometry().volume() as u32;
+        let mut checked = 0;
+        for i in 0..pts.len() as u32 {
+            for &j in &nl.indices[nl.range(i as usize)] {
+                if j < i {
+                    let mut reflected: Vec<_> = taps_of(&mirrored, j, i).iter().map(|&(c, w)| (k - 1 - c, w)).collect();
+                    reflected.sort();
+                    assert_eq!(taps_of(&mirrored, i, j), reflected);
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 1000);
+        // Cell sums of both agree to float round-off.
+        let (a, b) = (direct.cell_sums(), mirrored.cell_sums());
+        let err = a.iter().zip(&b).fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err < 1e-5, "{err}");
     }
 }
