@@ -76,7 +76,7 @@ fn run(c: &Case) -> f64 {
         };
         let layer = Ascc::from_half_kernel(cfg.clone(), tensor(&c.fx, "half_kernel", &device)).unwrap();
         // The full kernel we build equals the one the reference built from the same half.
-        let full: Vec<f32> = layer.kernel().into_data().to_vec().unwrap();
+        let full: Vec<f32> = layer.kernel().into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
         assert_eq!(full, c.fx.f32("kernel").1, "case {}: antisymmetric kernel construction", c.name);
         let st = DeviceStencil::new(&cfg.stencil(&nl), &device, DType::F32);
         layer.forward(feats, &st)
@@ -100,7 +100,7 @@ fn run(c: &Case) -> f64 {
         let st = DeviceStencil::new(&cfg.stencil(&nl), &device, DType::F32);
         layer.forward(feats, &st)
     };
-    let got: Vec<f32> = result.into_data().to_vec().unwrap();
+    let got: Vec<f32> = result.into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
     let ratio = worst_ratio(&got, &c.fx.f32("expected").1);
     eprintln!("case {}: worst |err|/bound = {ratio:.4}", c.name);
     ratio

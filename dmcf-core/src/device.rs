@@ -44,3 +44,11 @@ pub fn device(kind: BackendKind) -> Result<Device, String> {
 pub fn is_ndarray(device: &Device) -> bool {
     device.clone().inner() == Device::ndarray()
 }
+
+/// Reads a float tensor back to the host as `f32` values (row-major), whatever its dtype.
+pub fn host_f32<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("a float tensor converted to f32 reads back as f32")
+}

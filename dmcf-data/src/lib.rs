@@ -1,1 +1,12 @@
+//! # dmcf-data
+//!
+//! Datasets for dmcf-rs without Burn: the original `*.msgpack.zst` format ([`format`], [`io`]),
+//! and (to come) the reference SPH solver, scene generators and metrics.
 
+pub mod error;
+pub mod format;
+pub mod io;
+
+pub use error::DataError;
+pub use format::{Boundary, Frame, Vec3};
+pub use io::{read_frames, write_frames};

@@ -1,0 +1,141 @@
+//! Layer benchmark: neighbour search, CConv/ASCC forward and forward + backward on a 3D fluid
+//! block (lattice spacing 0.05 m, R = 0.1125 m).
+//!
+//! ```text
+//! cargo run --release -p dmcf-core --example bench_layer -- --n 10000 [--layer cconv|ascc] [--json]
+//! ```
+//! CConv: kernel [4,4,4], 8 → 32 channels, poly6 window, volume-preserving mapping.
+//! ASCC: kernel [6,6,6], 32 → 3 channels, peak window, same radius and block.
+//! Prints medians over `--reps` runs, in milliseconds. `search_ms` is the kiddo search;
+//! `stencil_ms` builds the per-edge taps and uploads them; `fwd_ms` / `fwd_bwd_ms` run the layer
+//! on the prepared taps (the forward+backward time includes its forward).
+
+use std::time::Instant;
+
+use burn::prelude::*;
+use burn::tensor::{DType, Distribution};
+use clap::Parser;
+use dmcf_core::device::{device, BackendKind};
+use dmcf_core::{fixed_radius_search, AsccConfig, CConvConfig, DeviceStencil, Point};
+
+#[derive(Parser, Debug)]
+struct Args {
+    /// Number of particles.
+    #[arg(long, default_value_t = 10_000)]
+    n: usize,
+    /// Which layer: cconv or ascc.
+    #[arg(long, default_value = "cconv")]
+    layer: String,
+    /// Repetitions (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    reps: usize,
+    /// Backend: ndarray or wgpu (needs --features wgpu).
+    #[arg(long, default_value = "ndarray")]
+    backend: BackendKind,
+    /// Rayon threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The first `n` points of a cubic lattice of spacing 0.05 m.
+fn block(n: usize) -> Vec<Point> {
+    let side = (n as f64).cbrt().ceil() as usize;
+    (0..n)
+        .map(|i| {
+            let (x, y, z) = (i % side, (i / side) % side, i / (side * side));
+            [x as f32 * 0.05, y as f32 * 0.05, z as f32 * 0.05]
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn time<T>(f: impl FnOnce() -> T) -> (f64, T) {
+    let t = Instant::now();
+    let out = f();
+    (t.elapsed().as_secs_f64() * 1e3, out)
+}
+
+fn main() {
+    let args = Args::parse();
+    if args.threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global().unwrap();
+    }
+    let dev = device(args.backend).unwrap_or_else(|e| {
+        eprintln!("error: {e}");
+        std::process::exit(2)
+    });
+    let ad = dev.clone().autodiff();
+    let radius = 0.1125f32;
+    let pts = block(args.n);
+    let ascc = match args.layer.as_str() {
+        "cconv" => false,
+        "ascc" => true,
+        other => {
+            eprintln!("error: --layer must be cconv or ascc, got '{other}'");
+            std::process::exit(2)
+        }
+    };
+    let cconv_cfg = CConvConfig::new(8, 32, radius);
+    let ascc_cfg = AsccConfig::new(32, 3, radius);
+    let cin = if ascc { 32 } else { 8 };
+
+    let (mut search, mut stencil, mut fwd, mut fwd_bwd) = (vec![], vec![], vec![], vec![]);
+    let mut edges = 0;
+    let mut taps = 0;
+    for _ in 0..args.reps {
+        let (t, nl) = time(|| fixed_radius_search(&pts, &pts, radius, ascc).unwrap());
+        search.push(t);
+        edges = nl.num_edges();
+        let (t, (st, st_ad)) = time(|| {
+            let s = if ascc { ascc_cfg.stencil(&nl) } else { cconv_cfg.stencil(&nl) };
+            (DeviceStencil::new(&s, &dev, DType::F32), DeviceStencil::new(&s, &ad, DType::F32))
+        });
+        stencil.push(t);
+        taps = st.num_taps();
+        let feats = Tensor::<2>::random([args.n, cin], Distribution::Normal(0.0, 1.0), &dev);
+        let (t, _) = time(|| {
+            let out = if ascc {
+                ascc_cfg.init(&dev).forward(feats.clone(), &st)
+            } else {
+                cconv_cfg.init(&dev).forward(feats.clone(), &st)
+            };
+            out.into_data()
+        });
+        fwd.push(t);
+        let feats_ad = Tensor::<2>::from_data(feats.into_data(), &ad).require_grad();
+        let (t, _) = time(|| {
+            let out = if ascc {
+                ascc_cfg.init(&ad).forward(feats_ad.clone(), &st_ad)
+            } else {
+                cconv_cfg.init(&ad).forward(feats_ad.clone(), &st_ad)
+            };
+            let grads = out.sum().backward();
+            feats_ad.grad(&grads).unwrap().into_data()
+        });
+        fwd_bwd.push(t);
+    }
+    let (search, stencil, fwd, fwd_bwd) = (median(search), median(stencil), median(fwd), median(fwd_bwd));
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "n": args.n, "layer": args.layer, "backend": format!("{:?}", args.backend).to_lowercase(),
+                "edges": edges, "taps": taps,
+                "search_ms": search, "stencil_ms": stencil, "fwd_ms": fwd, "fwd_bwd_ms": fwd_bwd,
+                "reps": args.reps,
+            })
+        );
+    } else {
+        println!(
+            "{} n={} edges={edges} taps={taps}: search {search:.1} ms, stencil {stencil:.1} ms, fwd {fwd:.1} ms, fwd+bwd {fwd_bwd:.1} ms",
+            args.layer, args.n
+        );
+    }
+}
