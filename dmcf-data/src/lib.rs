@@ -3,6 +3,7 @@
 //! Datasets for dmcf-rs without Burn: the original `*.msgpack.zst` format ([`format`], [`io`]),
 //! and (to come) the reference SPH solver, scene generators and metrics.
 
+pub mod emd;
 pub mod error;
 pub mod format;
 pub mod io;
