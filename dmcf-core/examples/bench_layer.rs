@@ -7,7 +7,8 @@
 //! CConv: kernel [4,4,4], 8 → 32 channels, poly6 window, volume-preserving mapping.
 //! ASCC: kernel [6,6,6], 32 → 3 channels, peak window, same radius and block.
 //! Prints medians over `--reps` runs, in milliseconds. `search_ms` is the kiddo search;
-//! `stencil_ms` builds the per-edge taps and uploads them; `fwd_ms` / `fwd_bwd_ms` run the layer
+//! `stencil_ms` = `taps_ms` (the per-edge taps) + `prepare_ms` (the fused operator or the tap
+//! tensors, once, shared by the plain and the autodiff device); `fwd_ms` / `fwd_bwd_ms` run the layer
 //! on the prepared taps (the forward+backward time includes its forward).
 
 use std::time::Instant;
@@ -87,54 +88,59 @@ fn main() {
     let cin = if ascc { 32 } else { 8 };
 
     let (mut search, mut stencil, mut fwd, mut fwd_bwd) = (vec![], vec![], vec![], vec![]);
+    let (mut taps_ms, mut prep_ms) = (vec![], vec![]);
     let mut edges = 0;
     let mut taps = 0;
     for _ in 0..args.reps {
         let (t, nl) = time(|| fixed_radius_search(&pts, &pts, radius, ascc).unwrap());
         search.push(t);
         edges = nl.num_edges();
-        let (t, (st, st_ad)) = time(|| {
-            let s = if ascc { ascc_cfg.stencil(&nl) } else { cconv_cfg.stencil(&nl) };
-            (DeviceStencil::new(&s, &dev, DType::F32), DeviceStencil::new(&s, &ad, DType::F32))
+        let (t_taps, s) = time(|| if ascc { ascc_cfg.stencil(&nl) } else { cconv_cfg.stencil(&nl) });
+        let (t_prep, (st, st_ad)) = time(|| {
+            let shared = std::sync::Arc::new(s);
+            let (a, b) = (DeviceStencil::from_shared(shared.clone(), &dev, DType::F32), DeviceStencil::from_shared(shared, &ad, DType::F32));
+            let (cin, cout) = if ascc { (32, 3) } else { (8, 32) };
+            a.prepare(cin, cout);
+            b.prepare(cin, cout);
+            (a, b)
         });
+        taps_ms.push(t_taps);
+        prep_ms.push(t_prep);
+        let t = t_taps + t_prep;
         stencil.push(t);
         taps = st.num_taps();
         let feats = Tensor::<2>::random([args.n, cin], Distribution::Normal(0.0, 1.0), &dev);
-        let (t, _) = time(|| {
-            let out = if ascc {
-                ascc_cfg.init(&dev).forward(feats.clone(), &st)
-            } else {
-                cconv_cfg.init(&dev).forward(feats.clone(), &st)
-            };
+        let (layer_c, layer_a) = (cconv_cfg.init(&dev), ascc_cfg.init(&dev));
+        let run = || {
+            let out = if ascc { layer_a.forward(feats.clone(), &st) } else { layer_c.forward(feats.clone(), &st) };
             out.into_data()
-        });
+        };
+        let (t, _) = time(run);
         fwd.push(t);
         let feats_ad = Tensor::<2>::from_data(feats.into_data(), &ad).require_grad();
+        let (layer_c, layer_a) = (cconv_cfg.init(&ad), ascc_cfg.init(&ad));
         let (t, _) = time(|| {
-            let out = if ascc {
-                ascc_cfg.init(&ad).forward(feats_ad.clone(), &st_ad)
-            } else {
-                cconv_cfg.init(&ad).forward(feats_ad.clone(), &st_ad)
-            };
+            let out = if ascc { layer_a.forward(feats_ad.clone(), &st_ad) } else { layer_c.forward(feats_ad.clone(), &st_ad) };
             let grads = out.sum().backward();
             feats_ad.grad(&grads).unwrap().into_data()
         });
         fwd_bwd.push(t);
     }
     let (search, stencil, fwd, fwd_bwd) = (median(search), median(stencil), median(fwd), median(fwd_bwd));
+    let (taps_ms, prep_ms) = (median(taps_ms), median(prep_ms));
     if args.json {
         println!(
             "{}",
             serde_json::json!({
                 "n": args.n, "layer": args.layer, "backend": format!("{:?}", args.backend).to_lowercase(),
                 "edges": edges, "taps": taps,
-                "search_ms": search, "stencil_ms": stencil, "fwd_ms": fwd, "fwd_bwd_ms": fwd_bwd,
+                "search_ms": search, "stencil_ms": stencil, "taps_ms": taps_ms, "prepare_ms": prep_ms, "fwd_ms": fwd, "fwd_bwd_ms": fwd_bwd,
                 "reps": args.reps,
             })
         );
     } else {
         println!(
-            "{} n={} edges={edges} taps={taps}: search {search:.1} ms, stencil {stencil:.1} ms, fwd {fwd:.1} ms, fwd+bwd {fwd_bwd:.1} ms",
+            "{} n={} edges={edges} taps={taps}: search {search:.1} ms, stencil {stencil:.1} ms (taps {taps_ms:.1} + prepare {prep_ms:.1}), fwd {fwd:.1} ms, fwd+bwd {fwd_bwd:.1} ms",
             args.layer, args.n
         );
     }

@@ -298,7 +298,7 @@ mod tests {
         let mut rng = rng(21);
         for dims in 1..=3 {
             for &(cin, cout) in &[(3, 2), (2, 4)] {
-                for mode in [IndexMode::Select, IndexMode::GatherScatter] {
+                for mode in [IndexMode::Fused, IndexMode::Select, IndexMode::GatherScatter] {
                     let r = 0.1;
                     let n = 50;
                     let pts = uniform(&mut rng, n, dims, side_for(n, dims, r, 10.0));

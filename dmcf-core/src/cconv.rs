@@ -222,7 +222,7 @@ mod tests {
         for dims in 1..=3 {
             for &(cin, cout) in &[(2, 4), (5, 2)] {
                 for &normalize in &[false, true] {
-                    for mode in [IndexMode::Select, IndexMode::GatherScatter] {
+                    for mode in [IndexMode::Fused, IndexMode::Select, IndexMode::GatherScatter] {
                         let r = 0.1;
                         let side = side_for(60, dims, r, 12.0);
                         let data = uniform(&mut rng, 60, dims, side);

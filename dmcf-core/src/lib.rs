@@ -18,8 +18,10 @@ pub mod cconv;
 pub mod device;
 pub mod error;
 pub mod filter;
+pub mod fused;
 pub mod neighbors;
 pub mod stencil;
+pub mod taps;
 #[cfg(test)]
 pub(crate) mod testing;
 
@@ -28,4 +30,4 @@ pub use cconv::{cconv, CConv, CConvConfig};
 pub use error::ConfigError;
 pub use filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
 pub use neighbors::{fixed_radius_search, NeighborError, NeighborList, Point};
-pub use stencil::{DeviceStencil, IndexMode, Stencil};
+pub use stencil::{layout_for, DeviceStencil, IndexMode, Stencil};

@@ -14,15 +14,17 @@
 //! Both do the same GEMM; the per-tap work and the intermediate scale with `min(Cin, Cout)`.
 
 use std::cell::OnceCell;
+use std::sync::{Arc, OnceLock};
 
 use burn::tensor::{DType, Device, IndexingUpdateOp, Int, Tensor, TensorData};
 use rayon::prelude::*;
 
 use crate::filter::{FilterGeometry, Window};
 use crate::neighbors::NeighborList;
+use crate::taps::{TapLayout, TapOperator};
 
 /// Interpolation taps of one neighbour list under one filter geometry (CPU).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Stencil {
     /// Number of query (output) points N.
     pub num_queries: usize,
@@ -40,6 +42,19 @@ pub struct Stencil {
     pub weight: Vec<f32>,
     /// `[N]` sum of the window over each query's neighbours (the `normalize` divisor).
     pub importance_sum: Vec<f32>,
+    /// The fused operators of the two layouts, built on first use.
+    operators: [OnceLock<Arc<TapOperator>>; 2],
+}
+
+impl PartialEq for Stencil {
+    fn eq(&self, o: &Self) -> bool {
+        (self.num_queries, self.num_sources, self.kernel_volume) == (o.num_queries, o.num_sources, o.kernel_volume)
+            && self.query == o.query
+            && self.source == o.source
+            && self.cell == o.cell
+            && self.weight == o.weight
+            && self.importance_sum == o.importance_sum
+    }
 }
 
 impl Stencil {
@@ -99,6 +114,7 @@ impl Stencil {
             cell: Vec::with_capacity(total),
             weight: Vec::with_capacity(total),
             importance_sum: Vec::with_capacity(n),
+            operators: Default::default(),
         };
         for (q, src, cell, w, imp) in blocks {
             s.query.extend(q);
@@ -115,6 +131,15 @@ impl Stencil {
         self.weight.len()
     }
 
+    /// The fused host operator of these taps in `layout` (built once, then shared).
+    pub fn operator(&self, layout: TapLayout) -> Arc<TapOperator> {
+        let slot = match layout {
+            TapLayout::Im2col => &self.operators[0],
+            TapLayout::Transposed => &self.operators[1],
+        };
+        slot.get_or_init(|| Arc::new(TapOperator::new(self, layout))).clone()
+    }
+
     /// `[N, K]` row-major: per query, the sum of its taps' weights in each kernel cell
     /// (`Σ_j a_ij · interp(d_ij)`, the geometry of the ASCC centre term).
     pub fn cell_sums(&self) -> Vec<f32> {
@@ -127,10 +152,13 @@ impl Stencil {
     }
 }
 
-/// How the per-tap gather and scatter-add are expressed in tensor ops.
+/// How the per-tap gather and scatter-add are executed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IndexMode {
-    /// `select` / `select_assign(Add)` with 1D indices: least memory; used on CPU backends.
+    /// The fused host kernel ([`crate::fused`]): one pass over the taps, no `[T, C]`
+    /// intermediate. NdArray only; the default there.
+    Fused,
+    /// `select` / `select_assign(Add)` with 1D indices, in plain tensor ops.
     Select,
     /// `gather` / `scatter(Add)` with indices expanded over channels: used on GPU backends,
     /// where `select_assign(Add)` with repeated indices was measured wrong from ~100k rows.
@@ -138,24 +166,20 @@ pub enum IndexMode {
 }
 
 impl IndexMode {
-    /// The mode for a device: [`IndexMode::Select`] on NdArray, [`IndexMode::GatherScatter`]
+    /// The mode for a device: [`IndexMode::Fused`] on NdArray, [`IndexMode::GatherScatter`]
     /// elsewhere.
     pub fn for_device(device: &Device) -> Self {
         if crate::device::is_ndarray(device) {
-            IndexMode::Select
+            IndexMode::Fused
         } else {
             IndexMode::GatherScatter
         }
     }
 }
 
-/// A [`Stencil`] uploaded to one device, in one float dtype.
+/// The taps as tensors, for the generic (tensor-op) paths.
 #[derive(Debug)]
-pub struct DeviceStencil {
-    pub num_queries: usize,
-    pub num_sources: usize,
-    pub kernel_volume: usize,
-    pub index_mode: IndexMode,
+struct TapTensors {
     /// `[T]` query row of each tap.
     query: Tensor<1, Int>,
     /// `[T]` data row of each tap.
@@ -164,9 +188,21 @@ pub struct DeviceStencil {
     cell: Tensor<1, Int>,
     /// `[T, 1]` tap weight.
     weight: Tensor<2>,
+}
+
+/// A [`Stencil`] made ready for one device and float dtype. What a layer needs is built on first
+/// use and kept: the fused operators (NdArray) or the tap tensors (generic paths), and the ASCC's
+/// per-cell sums.
+#[derive(Debug)]
+pub struct DeviceStencil {
+    pub num_queries: usize,
+    pub num_sources: usize,
+    pub kernel_volume: usize,
+    pub index_mode: IndexMode,
+    host: Arc<Stencil>,
+    tensors: OnceCell<TapTensors>,
     /// `[N, 1]` `1 / importance_sum` (1 where the sum is 0: the output is 0 there anyway).
     inv_importance: Tensor<2>,
-    cell_sums_host: Option<Vec<f32>>,
     cell_sums: OnceCell<Tensor<2>>,
     dtype: DType,
     device: Device,
@@ -182,9 +218,15 @@ fn float_tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device,
 }
 
 impl DeviceStencil {
-    /// Uploads `stencil` to `device` with float tensors of `dtype` (F32, or F64 for checks).
+    /// Prepares `stencil` for `device` with float tensors of `dtype` (F32, or F64 for checks).
+    /// Copies the taps; [`DeviceStencil::from_shared`] shares them (and their fused operators)
+    /// between devices.
     pub fn new(stencil: &Stencil, device: &Device, dtype: DType) -> Self {
-        let t = stencil.num_taps();
+        Self::from_shared(Arc::new(stencil.clone()), device, dtype)
+    }
+
+    /// Like [`DeviceStencil::new`], sharing the host taps.
+    pub fn from_shared(stencil: Arc<Stencil>, device: &Device, dtype: DType) -> Self {
         let inv: Vec<f32> =
             stencil.importance_sum.iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
         DeviceStencil {
@@ -192,30 +234,34 @@ impl DeviceStencil {
             num_sources: stencil.num_sources,
             kernel_volume: stencil.kernel_volume,
             index_mode: IndexMode::for_device(device),
-            query: int_tensor(&stencil.query, device),
-            source: int_tensor(&stencil.source, device),
-            cell: int_tensor(&stencil.cell, device),
-            weight: float_tensor(stencil.weight.clone(), [t, 1], device, dtype),
+            tensors: OnceCell::new(),
             inv_importance: float_tensor(inv, [stencil.num_queries, 1], device, dtype),
-            cell_sums_host: Some(stencil.cell_sums()),
             cell_sums: OnceCell::new(),
             dtype,
             device: device.clone(),
+            host: stencil,
         }
     }
 
-    /// Overrides the index mode (to test both on one backend).
+    /// Overrides the index mode (to compare the paths on one backend).
+    ///
+    /// # Panics
+    /// If `Fused` is asked for on a device without the fused kernel.
     pub fn with_index_mode(mut self, mode: IndexMode) -> Self {
+        assert!(
+            mode != IndexMode::Fused || crate::device::is_ndarray(&self.device),
+            "the fused tap kernel runs on NdArray only"
+        );
         self.index_mode = mode;
         self
     }
 
     /// Number of taps T.
     pub fn num_taps(&self) -> usize {
-        self.weight.dims()[0]
+        self.host.num_taps()
     }
 
-    /// The device the taps live on.
+    /// The device the layer runs on.
     pub fn device(&self) -> &Device {
         &self.device
     }
@@ -229,35 +275,75 @@ impl DeviceStencil {
     pub fn cell_sums(&self) -> Tensor<2> {
         self.cell_sums
             .get_or_init(|| {
-                let host = self.cell_sums_host.clone().unwrap_or_default();
-                float_tensor(host, [self.num_queries, self.kernel_volume], &self.device, self.dtype)
+                float_tensor(self.host.cell_sums(), [self.num_queries, self.kernel_volume], &self.device, self.dtype)
             })
             .clone()
     }
 
-    /// `out[dst[t], :] += weight[t] · src[src_idx[t], :]` over all taps; `out` has `rows` rows.
-    fn accumulate(
-        &self,
-        src: Tensor<2>,
-        src_idx: Tensor<1, Int>,
-        dst_idx: Tensor<1, Int>,
-        rows: usize,
-    ) -> Tensor<2> {
-        let channels = src.dims()[1];
-        let zeros = Tensor::<2>::zeros([rows, channels], (&src.device(), src.dtype()));
-        let weight = self.weight.clone();
+    /// Builds now what a layer with `cin → cout` channels will use (otherwise built on first
+    /// use), so that timings of the first forward measure the convolution alone.
+    pub fn prepare(&self, cin: usize, cout: usize) {
         match self.index_mode {
-            IndexMode::Select => {
-                let vals = src.select(0, src_idx) * weight;
-                zeros.select_assign(0, dst_idx, vals, IndexingUpdateOp::Add)
+            IndexMode::Fused => {
+                self.operator(layout_for(cin, cout));
             }
-            IndexMode::GatherScatter => {
-                let t = self.num_taps();
-                let expand = |idx: Tensor<1, Int>| idx.reshape([t, 1]).repeat_dim(1, channels);
-                let vals = src.gather(0, expand(src_idx)) * weight;
-                zeros.scatter(0, expand(dst_idx), vals, IndexingUpdateOp::Add)
+            _ => {
+                self.tensors();
             }
         }
+    }
+
+    fn tensors(&self) -> &TapTensors {
+        self.tensors.get_or_init(|| TapTensors {
+            query: int_tensor(&self.host.query, &self.device),
+            source: int_tensor(&self.host.source, &self.device),
+            cell: int_tensor(&self.host.cell, &self.device),
+            weight: float_tensor(self.host.weight.clone(), [self.num_taps(), 1], &self.device, self.dtype),
+        })
+    }
+
+    fn operator(&self, layout: TapLayout) -> Arc<TapOperator> {
+        self.host.operator(layout)
+    }
+
+    /// Applies the taps in `layout` to `src`: im2col `[M, C] → [N·K, C]`, transposed
+    /// `[M·K, C] → [N, C]` (see [`crate::taps`]).
+    fn accumulate(&self, src: Tensor<2>, layout: TapLayout) -> Tensor<2> {
+        if self.index_mode == IndexMode::Fused {
+            return crate::fused::taps_apply(src, self.operator(layout), false);
+        }
+        let t = self.tensors();
+        let k = self.kernel_volume as i64;
+        let (src_idx, dst_idx, rows) = match layout {
+            TapLayout::Im2col => {
+                (t.source.clone(), t.query.clone().mul_scalar(k) + t.cell.clone(), self.num_queries * self.kernel_volume)
+            }
+            TapLayout::Transposed => (t.source.clone().mul_scalar(k) + t.cell.clone(), t.query.clone(), self.num_queries),
+        };
+        let channels = src.dims()[1];
+        let zeros = Tensor::<2>::zeros([rows, channels], (&src.device(), src.dtype()));
+        match self.index_mode {
+            IndexMode::GatherScatter => {
+                let n = self.num_taps();
+                let expand = |idx: Tensor<1, Int>| idx.reshape([n, 1]).repeat_dim(1, channels);
+                let vals = src.gather(0, expand(src_idx)) * t.weight.clone();
+                zeros.scatter(0, expand(dst_idx), vals, IndexingUpdateOp::Add)
+            }
+            _ => {
+                let vals = src.select(0, src_idx) * t.weight.clone();
+                zeros.select_assign(0, dst_idx, vals, IndexingUpdateOp::Add)
+            }
+        }
+    }
+}
+
+/// The cheaper layout for `cin → cout` channels: the per-tap work scales with the channels of
+/// the tensor the taps move (`cin` for im2col, `cout` for transposed).
+pub fn layout_for(cin: usize, cout: usize) -> TapLayout {
+    if cin <= cout {
+        TapLayout::Im2col
+    } else {
+        TapLayout::Transposed
     }
 }
 
@@ -278,18 +364,15 @@ pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil
     if stencil.num_taps() == 0 {
         return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
     }
-    let k = kv as i64;
-    if cin <= cout {
-        // im2col: A[i·K + k, :] += w · f[j, :]
-        let dst = stencil.query.clone().mul_scalar(k) + stencil.cell.clone();
-        let a = stencil.accumulate(features, stencil.source.clone(), dst, n * kv);
+    if layout_for(cin, cout) == TapLayout::Im2col {
+        // im2col: A[i·K + k, :] += w · f[j, :], then one GEMM.
+        let a = stencil.accumulate(features, TapLayout::Im2col);
         a.reshape([n, kv * cin]).matmul(kernel.reshape([kv * cin, cout]))
     } else {
         // transposed: H[j·K + k, :] = W[k]ᵀ f_j, then out[i, :] += w · H[j·K + k, :]
         let w_t = kernel.swap_dims(0, 1).reshape([cin, kv * cout]);
         let h = features.matmul(w_t).reshape([m * kv, cout]);
-        let src = stencil.source.clone().mul_scalar(k) + stencil.cell.clone();
-        stencil.accumulate(h, src, stencil.query.clone(), n)
+        stencil.accumulate(h, TapLayout::Transposed)
     }
 }
 
