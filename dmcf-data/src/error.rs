@@ -6,8 +6,8 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum DataError {
-    #[error("{}: {source}", file.display())]
-    Io { file: PathBuf, source: std::io::Error },
+    #[error("{}: {error}", file.display())]
+    Io { file: PathBuf, error: std::io::Error },
     #[error("{}: corrupt zstd stream: {message}", file.display())]
     Zstd { file: PathBuf, message: String },
     #[error("{}: invalid msgpack: {message}", file.display())]
@@ -20,6 +20,6 @@ pub enum DataError {
 
 impl DataError {
     pub(crate) fn io(file: &std::path::Path, source: std::io::Error) -> Self {
-        DataError::Io { file: file.to_path_buf(), source }
+        DataError::Io { file: file.to_path_buf(), error: source }
     }
 }

@@ -326,3 +326,24 @@ pub fn decode_file_bytes(bytes: &[u8], file: &Path) -> Result<Vec<Frame>, DataEr
     }
     decode_frames(&raw, file)
 }
+
+/// The keys of every frame map of a `*.msgpack.zst` file, in stored order (for inspection:
+/// which optional fields a dataset has).
+pub fn frame_keys(bytes: &[u8], file: &Path) -> Result<Vec<Vec<String>>, DataError> {
+    let zerr = |message: String| DataError::Zstd { file: file.to_path_buf(), message };
+    let decoder = zstd::stream::read::Decoder::new(bytes).map_err(|e| zerr(e.to_string()))?;
+    let mut raw = Vec::new();
+    decoder.take(MAX_DECOMPRESSED_BYTES + 1).read_to_end(&mut raw).map_err(|e| zerr(e.to_string()))?;
+    let value = rmpv::decode::read_value(&mut &raw[..])
+        .map_err(|e| DataError::Msgpack { file: file.to_path_buf(), message: e.to_string() })?;
+    let Value::Array(frames) = value else {
+        return Err(DataError::Format { file: file.to_path_buf(), message: "top-level value is not an array".into() });
+    };
+    Ok(frames
+        .iter()
+        .map(|f| match f {
+            Value::Map(entries) => entries.iter().filter_map(|(k, _)| key_str(k).map(str::to_string)).collect(),
+            _ => Vec::new(),
+        })
+        .collect())
+}

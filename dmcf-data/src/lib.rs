@@ -7,6 +7,9 @@ pub mod emd;
 pub mod error;
 pub mod format;
 pub mod io;
+pub mod metrics;
+pub mod summary;
+pub mod compare;
 
 pub use error::DataError;
 pub use format::{Boundary, Frame, Vec3};

@@ -15,6 +15,10 @@ pub struct Cli {
 pub enum Command {
     /// Run CConv + ASCC on a fluid block and show that the ASCC conserves momentum.
     Demo(crate::demo::DemoArgs),
+    /// Summarise a dataset file or directory (frames, particles, fields, dt, bounding box).
+    Inspect(crate::data_cmds::InspectArgs),
+    /// Compute every metric between a predicted and a ground-truth rollout file.
+    Compare(crate::data_cmds::CompareArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -22,5 +26,7 @@ pub fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Demo(args) => crate::demo::run(&args),
+        Command::Inspect(args) => crate::data_cmds::inspect(&args),
+        Command::Compare(args) => crate::data_cmds::compare_cmd(&args),
     }
 }

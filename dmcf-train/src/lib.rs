@@ -1,7 +1,8 @@
 //! # dmcf-train
 //!
-//! The trainer and the `dmcf` command-line tool. For now the CLI has the `demo` subcommand; the
-//! data, training and evaluation subcommands arrive with dmcf-data and the trainer.
+//! The trainer and the `dmcf` command-line tool. Subcommands so far: `demo`, `inspect`, `compare`;
+//! `generate`, `train`, `eval` and `rollout` arrive with the solver and the trainer.
 
 pub mod cli;
+pub mod data_cmds;
 pub mod demo;

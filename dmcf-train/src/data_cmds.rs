@@ -1,0 +1,126 @@
+//! `dmcf inspect` and `dmcf compare`: dataset files in the original format.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use dmcf_data::compare::{compare, CompareOptions};
+use dmcf_data::summary::{dataset_files, estimate_dt, summarize_file, FileSummary};
+
+/// Options of `dmcf inspect`.
+#[derive(clap::Args, Debug)]
+pub struct InspectArgs {
+    /// A `*.msgpack.zst` file or a directory of them (searched recursively).
+    pub path: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Options of `dmcf compare`.
+#[derive(clap::Args, Debug)]
+pub struct CompareArgs {
+    /// Predicted rollout (`*.msgpack.zst`).
+    pub pred: PathBuf,
+    /// Ground-truth rollout (`*.msgpack.zst`), frame i against frame i.
+    pub truth: PathBuf,
+    /// Print JSON (every frame and the means) instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Time step between frames, seconds (default: estimated from the ground truth).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Gravity "x,y,z", m/s² (default: the ground truth's `grav`, else 0,-9.81,0).
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    pub gravity: Option<Vec<f32>>,
+    /// Radius of the max-density metric, metres.
+    #[arg(long, default_value_t = 0.1)]
+    pub density_radius: f32,
+    /// Bins of the velocity histograms.
+    #[arg(long, default_value_t = 64)]
+    pub bins: usize,
+    /// Skip the exact EMD for frames with more particles than this.
+    #[arg(long, default_value_t = 20_000)]
+    pub emd_max_particles: usize,
+}
+
+fn print_summary(s: &FileSummary) {
+    println!("{}", s.file.display());
+    println!("  frames {}, scenes {:?}", s.frames, s.scenes);
+    println!("  fluid particles {}..{}, boundary particles {}", s.fluid_particles[0], s.fluid_particles[1], s.boundary_particles);
+    println!("  fields {}", s.fields.join(", "));
+    match s.dt_estimate {
+        Some(dt) => println!("  dt (estimated from the frames) {dt:.6} s"),
+        None => println!("  dt unknown (fewer than two frames or no motion)"),
+    }
+    if let Some(g) = s.gravity {
+        println!("  gravity {g:?} m/s²");
+    }
+    if let Some([lo, hi]) = s.bbox {
+        println!("  bounding box {lo:?} .. {hi:?} m");
+    }
+}
+
+pub fn inspect(args: &InspectArgs) -> Result<()> {
+    let files = if args.path.is_dir() {
+        let f = dataset_files(&args.path)?;
+        if f.is_empty() {
+            bail!("{}: no *.msgpack.zst files below this directory", args.path.display());
+        }
+        f
+    } else {
+        vec![args.path.clone()]
+    };
+    let summaries = files.iter().map(|f| summarize_file(f)).collect::<Result<Vec<_>, _>>()?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summaries)?);
+    } else {
+        for s in &summaries {
+            print_summary(s);
+        }
+        if summaries.len() > 1 {
+            let frames: usize = summaries.iter().map(|s| s.frames).sum();
+            println!("{} files, {frames} frames in total", summaries.len());
+        }
+    }
+    Ok(())
+}
+
+fn read(path: &Path) -> Result<Vec<dmcf_data::Frame>> {
+    dmcf_data::read_frames(path).with_context(|| format!("reading {}", path.display()))
+}
+
+pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
+    let pred = read(&args.pred)?;
+    let truth = read(&args.truth)?;
+    let dt = match args.dt.or_else(|| estimate_dt(&truth)) {
+        Some(dt) if dt > 0.0 && dt.is_finite() => dt,
+        _ => bail!("{}: cannot estimate the time step from the frames; pass --dt", args.truth.display()),
+    };
+    let gravity = match &args.gravity {
+        Some(g) => [g[0], g[1], g[2]],
+        None => truth.first().and_then(|f| f.grav).unwrap_or([0.0, -9.81, 0.0]),
+    };
+    let opt = CompareOptions {
+        density_radius: args.density_radius,
+        bins: args.bins,
+        dt,
+        gravity,
+        emd_max_particles: args.emd_max_particles,
+    };
+    let c = compare(&pred, &truth, &opt).map_err(|e| anyhow::anyhow!("{} vs {}: {e}", args.pred.display(), args.truth.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&c)?);
+        return Ok(());
+    }
+    println!("{} frames compared (dt {dt} s, gravity {gravity:?})", c.frames.len());
+    println!("{:>6} {:>12} {:>12} {:>12} {:>10} {:>10} {:>12} {:>12}", "frame", "mean dist", "rmse", "emd", "v-JSD", "ρmax dev", "com err", "Δmomentum");
+    let opt_fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4e}"));
+    for f in c.frames.iter().chain(std::iter::once(&c.mean)) {
+        let label = if f.frame == c.frames.len() { "mean".to_string() } else { f.frame.to_string() };
+        println!(
+            "{label:>6} {:>12.4e} {:>12.4e} {:>12} {:>10.4} {:>10.4} {:>12.4e} {:>12}",
+            f.mean_distance, f.rmse, opt_fmt(f.emd), f.velocity_jsd, f.max_density_deviation, f.centre_of_mass_error, opt_fmt(f.momentum_change)
+        );
+    }
+    Ok(())
+}
