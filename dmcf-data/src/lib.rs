@@ -8,6 +8,7 @@ pub mod error;
 pub mod format;
 pub mod io;
 pub mod metrics;
+pub mod sph;
 pub mod summary;
 pub mod compare;
 

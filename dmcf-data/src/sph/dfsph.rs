@@ -1,0 +1,579 @@
+//! Divergence-free SPH (DFSPH; Bender & Koschier, "Divergence-Free SPH for Incompressible and
+//! Viscous Fluids", IEEE TVCG 2017) in 1D, 2D and 3D: a constant-density solver and a
+//! divergence-free solver, both Jacobi iterations on the stiffness `κ_i`, Akinci-style
+//! volume-weighted boundary particles (Akinci et al. 2012), symmetric XSPH viscosity, and
+//! CFL-adaptive sub-steps.
+//!
+//! Every internal force is a sum of pairwise antisymmetric terms, so without boundary contact
+//! the total momentum changes by exactly `dt · M · g` per step (up to round-off).
+//!
+//! Units: metres, seconds, kg; densities kg/m^D.
+
+use rayon::prelude::*;
+
+use super::grid::Grid;
+use super::kernel::CubicSpline;
+
+/// Solver parameters.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    /// Spatial dimension: 1 (the y axis), 2 (x, y) or 3.
+    pub dims: usize,
+    /// Particle spacing d (twice the particle radius), metres. Kernel support is 2d.
+    pub spacing: f64,
+    /// Rest density ρ0, kg/m^D.
+    #[serde(default = "default_rho")]
+    pub rest_density: f64,
+    /// Gravity, m/s².
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 3],
+    /// XSPH viscosity coefficient (dimensionless, 0 … 1).
+    #[serde(default = "default_viscosity")]
+    pub viscosity: f64,
+    /// CFL number: `dt ≤ cfl · d / max|v|`.
+    #[serde(default = "default_cfl")]
+    pub cfl: f64,
+    /// Largest sub-step, seconds; `None` = `0.1 s/m × spacing` (1 ms at 1 cm spacing). Measured
+    /// here: a 2D column at 1 cm spacing is at rest with 1 ms steps and unstable with 5 ms.
+    #[serde(default)]
+    pub max_dt: Option<f64>,
+    /// Smallest sub-step, seconds.
+    #[serde(default = "default_min_dt")]
+    pub min_dt: f64,
+    /// Stop the pressure iterations when the average compression `(ρ* − ρ0)/ρ0` is below this.
+    #[serde(default = "default_density_error")]
+    pub max_density_error: f64,
+    /// Stop the divergence iterations when the average `dt · Dρ/Dt / ρ0` is below this.
+    #[serde(default = "default_divergence_error")]
+    pub max_divergence_error: f64,
+    /// Iteration cap of both solvers.
+    #[serde(default = "default_iterations")]
+    pub max_iterations: usize,
+    /// Run the divergence-free solver (DFSPH); off gives a plain implicit constant-density SPH.
+    #[serde(default = "yes")]
+    pub divergence_solver: bool,
+}
+
+fn default_rho() -> f64 {
+    1000.0
+}
+fn default_gravity() -> [f64; 3] {
+    [0.0, -9.81, 0.0]
+}
+fn default_viscosity() -> f64 {
+    0.01
+}
+fn default_cfl() -> f64 {
+    0.4
+}
+fn default_min_dt() -> f64 {
+    1e-6
+}
+fn default_density_error() -> f64 {
+    0.001
+}
+fn default_divergence_error() -> f64 {
+    0.001
+}
+fn default_iterations() -> usize {
+    100
+}
+fn yes() -> bool {
+    true
+}
+
+impl SolverConfig {
+    /// The largest sub-step in effect, seconds.
+    pub fn max_dt(&self) -> f64 {
+        self.max_dt.unwrap_or(0.1 * self.spacing)
+    }
+
+    /// Defaults for a `dims`-dimensional fluid of spacing `spacing`.
+    pub fn new(dims: usize, spacing: f64) -> Self {
+        SolverConfig {
+            dims,
+            spacing,
+            rest_density: default_rho(),
+            gravity: default_gravity(),
+            viscosity: default_viscosity(),
+            cfl: default_cfl(),
+            max_dt: None,
+            min_dt: default_min_dt(),
+            max_density_error: default_density_error(),
+            max_divergence_error: default_divergence_error(),
+            max_iterations: default_iterations(),
+            divergence_solver: true,
+        }
+    }
+
+    /// Axes along which a `dims`-dimensional problem varies.
+    pub fn active_axes(&self) -> [bool; 3] {
+        match self.dims {
+            1 => [false, true, false],
+            2 => [true, true, false],
+            _ => [true, true, true],
+        }
+    }
+}
+
+/// Why a simulation stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolverError {
+    #[error("invalid solver setting: {0}")]
+    Config(String),
+    #[error("step {step} (t = {time:.5} s): particle {particle} has a non-finite position or velocity")]
+    NonFinite { step: usize, time: f64, particle: usize },
+}
+
+/// A neighbour with its kernel value and gradient `∇_i W(x_i − x_j)`.
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    j: u32,
+    w: f64,
+    g: [f64; 3],
+}
+
+#[inline]
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Counters of the last sub-step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StepStats {
+    pub dt: f64,
+    pub pressure_iterations: usize,
+    pub divergence_iterations: usize,
+    /// Average relative compression after the pressure solve.
+    pub density_error: f64,
+}
+
+/// A DFSPH simulation of one fluid with static boundary particles.
+#[derive(Debug, Clone)]
+pub struct Solver {
+    pub config: SolverConfig,
+    kernel: CubicSpline,
+    /// Particle mass, kg (uniform; chosen so that a particle on the rest lattice has ρ = ρ0).
+    pub mass: f64,
+    /// `[N, 3]` positions, m.
+    pub x: Vec<[f64; 3]>,
+    /// `[N, 3]` velocities, m/s.
+    pub v: Vec<[f64; 3]>,
+    /// `[M, 3]` boundary particle positions, m.
+    pub boundary: Vec<[f64; 3]>,
+    /// `[M]` boundary "masses" `Ψ_b = ρ0 · V_b`.
+    boundary_psi: Vec<f64>,
+    boundary_grid: Option<Grid>,
+    fluid_pairs: Vec<Vec<Pair>>,
+    boundary_pairs: Vec<Vec<Pair>>,
+    /// `[N]` densities at the current positions.
+    pub density: Vec<f64>,
+    alpha: Vec<f64>,
+    /// `[N]` pressure of the last sub-step, Pa: `c_i ρ_i Σ κ_i` of both solvers, with `c_i` the
+    /// kernel's gradient moment in the particle's neighbourhood, so that the SPH gradient of a
+    /// linear pressure field is exact there. It fluctuates from
+    /// step to step (a step whose predicted error is already below the bound applies none);
+    /// average it over time for a pressure field.
+    pub pressure: Vec<f64>,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Sub-steps taken.
+    pub steps: usize,
+    pub last: StepStats,
+}
+
+impl Solver {
+    /// A solver for fluid particles `x` with velocities `v` and static boundary particles.
+    pub fn new(config: SolverConfig, x: Vec<[f64; 3]>, v: Vec<[f64; 3]>, boundary: Vec<[f64; 3]>) -> Result<Self, SolverError> {
+        if !(1..=3).contains(&config.dims) {
+            return Err(SolverError::Config(format!("dims must be 1, 2 or 3, got {}", config.dims)));
+        }
+        if !(config.spacing > 0.0 && config.spacing.is_finite()) {
+            return Err(SolverError::Config(format!("spacing must be positive, got {}", config.spacing)));
+        }
+        if x.len() != v.len() {
+            return Err(SolverError::Config(format!("{} positions but {} velocities", x.len(), v.len())));
+        }
+        if let Some(i) = x.iter().chain(&v).chain(&boundary).position(|p| !p.iter().all(|c| c.is_finite())) {
+            return Err(SolverError::NonFinite { step: 0, time: 0.0, particle: i % x.len().max(1) });
+        }
+        let h = 2.0 * config.spacing;
+        let kernel = CubicSpline::new(h, config.dims);
+        let mass = config.rest_density / lattice_kernel_sum(&kernel, config.spacing, config.active_axes());
+        let n = x.len();
+        let mut s = Solver {
+            config,
+            kernel,
+            mass,
+            x,
+            v,
+            boundary: Vec::new(),
+            boundary_psi: Vec::new(),
+            boundary_grid: None,
+            fluid_pairs: Vec::new(),
+            boundary_pairs: Vec::new(),
+            density: vec![0.0; n],
+            alpha: vec![0.0; n],
+            pressure: vec![0.0; n],
+            time: 0.0,
+            steps: 0,
+            last: StepStats::default(),
+        };
+        s.set_boundary(boundary);
+        Ok(s)
+    }
+
+    /// Replaces the static boundary particles (e.g. to lift a dam-break gate).
+    pub fn set_boundary(&mut self, boundary: Vec<[f64; 3]>) {
+        let h = self.kernel.support();
+        let active = self.config.active_axes();
+        let (kernel, rho0) = (self.kernel, self.config.rest_density);
+        if boundary.is_empty() {
+            self.boundary_psi = Vec::new();
+            self.boundary_grid = None;
+        } else {
+            let grid = Grid::new(&boundary, h);
+            // Akinci et al.: Ψ_b = ρ0 V_b with V_b = 1 / Σ_b' W_bb'. A boundary particle never
+            // stands for more volume than a fluid particle (m / ρ0): on walls sampled like the fluid
+            // with two or more layers, Akinci's volume would exceed it by ~40 % near a flat wall
+            // and over-compress the fluid there; with the cap such walls act as frozen fluid.
+            let v_fluid = self.mass / rho0;
+            self.boundary_psi = boundary
+                .par_iter()
+                .map(|b| {
+                    let mut sum = 0.0;
+                    grid.for_candidates(b, active, |k| sum += kernel.w(dist(b, &boundary[k])));
+                    rho0 * (1.0 / sum).min(v_fluid)
+                })
+                .collect();
+            self.boundary_grid = Some(grid);
+        }
+        self.boundary = boundary;
+        self.update_neighbours();
+    }
+
+    /// Number of fluid particles.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Whether there are no fluid particles.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// Neighbour pairs, densities and DFSPH factors at the current positions.
+    fn update_neighbours(&mut self) {
+        let h = self.kernel.support();
+        let active = self.config.active_axes();
+        let grid = Grid::new(&self.x, h);
+        let (x, k) = (&self.x, &self.kernel);
+        let pairs_of = |xi: &[f64; 3], pts: &[[f64; 3]], grid: &Grid| {
+            let mut out = Vec::new();
+            grid.for_candidates(xi, active, |j| {
+                let d = [xi[0] - pts[j][0], xi[1] - pts[j][1], xi[2] - pts[j][2]];
+                let r = dot(d, d).sqrt();
+                if r < h {
+                    out.push(Pair { j: j as u32, w: k.w(r), g: k.grad(d, r) });
+                }
+            });
+            out
+        };
+        self.fluid_pairs = x.par_iter().map(|xi| pairs_of(xi, x, &grid)).collect();
+        self.boundary_pairs = match &self.boundary_grid {
+            Some(bg) => x.par_iter().map(|xi| pairs_of(xi, &self.boundary, bg)).collect(),
+            None => vec![Vec::new(); x.len()],
+        };
+        let m = self.mass;
+        let psi = &self.boundary_psi;
+        let (rho, alpha): (Vec<f64>, Vec<f64>) = self
+            .fluid_pairs
+            .par_iter()
+            .zip(&self.boundary_pairs)
+            .map(|(fp, bp)| {
+                let mut rho = 0.0;
+                let mut grad_sum = [0.0; 3];
+                let mut sq_sum = 0.0;
+                for p in fp {
+                    rho += m * p.w;
+                    for c in 0..3 {
+                        grad_sum[c] += m * p.g[c];
+                    }
+                    sq_sum += m * m * dot(p.g, p.g);
+                }
+                for p in bp {
+                    let s = psi[p.j as usize];
+                    rho += s * p.w;
+                    for c in 0..3 {
+                        grad_sum[c] += s * p.g[c];
+                    }
+                }
+                let denom = dot(grad_sum, grad_sum) + sq_sum;
+                (rho, if denom > 1e-9 { rho / denom } else { 0.0 })
+            })
+            .unzip();
+        self.density = rho;
+        self.alpha = alpha;
+    }
+
+    /// `Dρ_i/Dt = Σ_j m (v_i − v_j)·∇W_ij + Σ_b Ψ_b v_i·∇W_ib` for every particle.
+    fn density_rate(&self) -> Vec<f64> {
+        let (m, v, psi) = (self.mass, &self.v, &self.boundary_psi);
+        self.fluid_pairs
+            .par_iter()
+            .zip(&self.boundary_pairs)
+            .enumerate()
+            .map(|(i, (fp, bp))| {
+                let vi = v[i];
+                let mut d = 0.0;
+                for p in fp {
+                    let vj = v[p.j as usize];
+                    d += m * dot([vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]], p.g);
+                }
+                for p in bp {
+                    d += psi[p.j as usize] * dot(vi, p.g);
+                }
+                d
+            })
+            .collect()
+    }
+
+    /// `v_i −= dt [Σ_j m (κ_i/ρ_i + κ_j/ρ_j) ∇W_ij + Σ_b Ψ_b (κ_i/ρ_i) ∇W_ib]`.
+    fn apply_stiffness(&mut self, kappa: &[f64], dt: f64) {
+        let (m, rho, psi) = (self.mass, &self.density, &self.boundary_psi);
+        let k_over_rho: Vec<f64> = kappa.iter().zip(rho).map(|(k, r)| if *r > 0.0 { k / r } else { 0.0 }).collect();
+        let dv: Vec<[f64; 3]> = self
+            .fluid_pairs
+            .par_iter()
+            .zip(&self.boundary_pairs)
+            .enumerate()
+            .map(|(i, (fp, bp))| {
+                let mut a = [0.0; 3];
+                for p in fp {
+                    let s = m * (k_over_rho[i] + k_over_rho[p.j as usize]);
+                    for c in 0..3 {
+                        a[c] += s * p.g[c];
+                    }
+                }
+                for p in bp {
+                    let s = psi[p.j as usize] * k_over_rho[i];
+                    for c in 0..3 {
+                        a[c] += s * p.g[c];
+                    }
+                }
+                [-dt * a[0], -dt * a[1], -dt * a[2]]
+            })
+            .collect();
+        for (v, d) in self.v.iter_mut().zip(dv) {
+            for c in 0..3 {
+                v[c] += d[c];
+            }
+        }
+    }
+
+    fn min_neighbours(&self) -> usize {
+        match self.config.dims {
+            1 => 2,
+            2 => 7,
+            _ => 20,
+        }
+    }
+
+    /// Divergence-free solver: iterates until the average density rate is small. Adds its
+    /// stiffness to `kappa_sum`.
+    fn divergence_solve(&mut self, dt: f64, kappa_sum: &mut [f64]) -> usize {
+        let rho0 = self.config.rest_density;
+        let min_nb = self.min_neighbours();
+        let n = self.len().max(1) as f64;
+        for it in 0..self.config.max_iterations {
+            let rate: Vec<f64> = self
+                .density_rate()
+                .into_iter()
+                .enumerate()
+                .map(|(i, d)| {
+                    let nb = self.fluid_pairs[i].len() + self.boundary_pairs[i].len();
+                    if d > 0.0 && nb >= min_nb { d } else { 0.0 }
+                })
+                .collect();
+            let avg = rate.iter().sum::<f64>() / n * dt / rho0;
+            if avg <= self.config.max_divergence_error {
+                return it;
+            }
+            let kappa: Vec<f64> = rate.iter().zip(&self.alpha).map(|(d, a)| d / dt * a).collect();
+            for (p, k) in kappa_sum.iter_mut().zip(&kappa) {
+                *p += k;
+            }
+            self.apply_stiffness(&kappa, dt);
+        }
+        self.config.max_iterations
+    }
+
+    /// Constant-density solver: iterates until the average predicted compression is small.
+    /// Adds its stiffness to `pressure_sum`.
+    fn pressure_solve(&mut self, dt: f64, pressure_sum: &mut [f64]) -> (usize, f64) {
+        let rho0 = self.config.rest_density;
+        let n = self.len().max(1) as f64;
+        let mut err_avg = 0.0;
+        let mut iterations = 0;
+        for it in 0..=self.config.max_iterations {
+            let rate = self.density_rate();
+            let excess: Vec<f64> =
+                self.density.iter().zip(&rate).map(|(r, d)| (r + dt * d - rho0).max(0.0)).collect();
+            err_avg = excess.iter().sum::<f64>() / n / rho0;
+            if err_avg <= self.config.max_density_error || it == self.config.max_iterations {
+                iterations = it;
+                break;
+            }
+            let kappa: Vec<f64> = excess.iter().zip(&self.alpha).map(|(e, a)| e / (dt * dt) * a).collect();
+            for (p, k) in pressure_sum.iter_mut().zip(&kappa) {
+                *p += k;
+            }
+            self.apply_stiffness(&kappa, dt);
+        }
+        (iterations, err_avg)
+    }
+
+    /// Symmetric XSPH: `v_i += c Σ_j (2m / (ρ_i + ρ_j)) (v_j − v_i) W_ij`.
+    fn viscosity(&mut self) {
+        let c = self.config.viscosity;
+        if c == 0.0 {
+            return;
+        }
+        let (m, v, rho) = (self.mass, &self.v, &self.density);
+        let dv: Vec<[f64; 3]> = self
+            .fluid_pairs
+            .par_iter()
+            .enumerate()
+            .map(|(i, fp)| {
+                let mut a = [0.0; 3];
+                for p in fp {
+                    let j = p.j as usize;
+                    let s = c * 2.0 * m / (rho[i] + rho[j]) * p.w;
+                    for k in 0..3 {
+                        a[k] += s * (v[j][k] - v[i][k]);
+                    }
+                }
+                a
+            })
+            .collect();
+        for (vi, d) in self.v.iter_mut().zip(dv) {
+            for k in 0..3 {
+                vi[k] += d[k];
+            }
+        }
+    }
+
+    /// Per particle, the isotropic gradient moment `c_i = −(1/D) Σ_j (m_j/ρ_i) (x_i − x_j)·∇W_ij`
+    /// over fluid and boundary neighbours (boundary particles weighted by Ψ_b): the factor by
+    /// which the SPH pressure gradient of a linear field misses the exact one in the particle's
+    /// actual neighbourhood (1 for a perfect kernel).
+    fn gradient_moments(&self) -> Vec<f64> {
+        let (m, x, dims) = (self.mass, &self.x, self.config.dims as f64);
+        let (b, psi) = (&self.boundary, &self.boundary_psi);
+        self.fluid_pairs
+            .par_iter()
+            .zip(&self.boundary_pairs)
+            .enumerate()
+            .map(|(i, (fp, bp))| {
+                let xi = x[i];
+                let mut s = 0.0;
+                for p in fp {
+                    let xj = x[p.j as usize];
+                    s += m * dot([xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]], p.g);
+                }
+                for p in bp {
+                    let xb = b[p.j as usize];
+                    s += psi[p.j as usize] * dot([xi[0] - xb[0], xi[1] - xb[1], xi[2] - xb[2]], p.g);
+                }
+                let rho = self.density[i];
+                if rho > 0.0 { -s / (rho * dims) } else { 1.0 }
+            })
+            .collect()
+    }
+
+    /// The CFL time step for the current velocities.
+    pub fn cfl_dt(&self) -> f64 {
+        let vmax = self.v.iter().map(|v| dot(*v, *v)).fold(0.0, f64::max).sqrt();
+        let g = dot(self.config.gravity, self.config.gravity).sqrt();
+        // Include the velocity gravity adds during the step.
+        let max_dt = self.config.max_dt();
+        let dt = self.config.cfl * self.config.spacing / (vmax + g * max_dt).max(1e-12);
+        dt.clamp(self.config.min_dt, max_dt)
+    }
+
+    /// One sub-step of at most `dt_limit` seconds. Returns the step taken.
+    pub fn substep(&mut self, dt_limit: f64) -> Result<f64, SolverError> {
+        let dt = self.cfl_dt().min(dt_limit);
+        // Both solvers apply `Δv = −dt Σ m (κ_i/ρ_i + κ_j/ρ_j) ∇W`, a pressure acceleration with
+        // `p_i = ρ_i κ_i`; their stiffness sums give this step's pressure.
+        let mut kappa_sum = vec![0.0; self.len()];
+        let div_it = if self.config.divergence_solver { self.divergence_solve(dt, &mut kappa_sum) } else { 0 };
+        let g = self.config.gravity;
+        for v in &mut self.v {
+            for c in 0..3 {
+                v[c] += dt * g[c];
+            }
+        }
+        self.viscosity();
+        let (p_it, err) = self.pressure_solve(dt, &mut kappa_sum);
+        let c = self.gradient_moments();
+        self.pressure = kappa_sum.iter().zip(&self.density).zip(&c).map(|((k, r), c)| c * k * r).collect();
+        let active = self.config.active_axes();
+        for (x, v) in self.x.iter_mut().zip(&self.v) {
+            for c in 0..3 {
+                if active[c] {
+                    x[c] += dt * v[c];
+                }
+            }
+        }
+        self.steps += 1;
+        self.time += dt;
+        if let Some(i) = self.x.iter().zip(&self.v).position(|(x, v)| !x.iter().chain(v).all(|c| c.is_finite())) {
+            return Err(SolverError::NonFinite { step: self.steps, time: self.time, particle: i });
+        }
+        self.update_neighbours();
+        self.last = StepStats { dt, pressure_iterations: p_it, divergence_iterations: div_it, density_error: err };
+        Ok(dt)
+    }
+
+    /// Advances by `duration` seconds in CFL sub-steps, landing exactly on the end time.
+    pub fn advance(&mut self, duration: f64) -> Result<(), SolverError> {
+        let end = self.time + duration;
+        while end - self.time > 1e-12 {
+            self.substep(end - self.time)?;
+        }
+        Ok(())
+    }
+
+    /// Total momentum `Σ m v`, kg·m/s.
+    pub fn momentum(&self) -> [f64; 3] {
+        let mut p = [0.0; 3];
+        for v in &self.v {
+            for c in 0..3 {
+                p[c] += self.mass * v[c];
+            }
+        }
+        p
+    }
+}
+
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    dot(d, d).sqrt()
+}
+
+/// `Σ_j W(|x_j|)` over a lattice of spacing `d` (the sum a particle inside a resting fluid sees).
+pub fn lattice_kernel_sum(kernel: &CubicSpline, d: f64, active: [bool; 3]) -> f64 {
+    let r = |a: bool| if a { -3i32..=3 } else { 0..=0 };
+    let mut s = 0.0;
+    for i in r(active[0]) {
+        for j in r(active[1]) {
+            for k in r(active[2]) {
+                s += kernel.w(d * ((i * i + j * j + k * k) as f64).sqrt());
+            }
+        }
+    }
+    s
+}
+
