@@ -1,14 +1,17 @@
 //! # dmcf-data
 //!
 //! Datasets for dmcf-rs without Burn: the original `*.msgpack.zst` format ([`format`], [`io`]),
-//! and (to come) the reference SPH solver, scene generators and metrics.
+//! the reference DFSPH solver ([`sph`]), scene families ([`scenes`]) and dataset generation
+//! ([`generate`]), and evaluation metrics ([`metrics`], [`emd`], [`compare`]).
 
 pub mod emd;
 pub mod error;
 pub mod format;
 pub mod io;
 pub mod metrics;
+pub mod scenes;
 pub mod sph;
+pub mod generate;
 pub mod summary;
 pub mod compare;
 

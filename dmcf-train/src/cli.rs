@@ -15,6 +15,8 @@ pub struct Cli {
 pub enum Command {
     /// Run CConv + ASCC on a fluid block and show that the ASCC conserves momentum.
     Demo(crate::demo::DemoArgs),
+    /// Generate a dataset with the built-in SPH solver from a config (`configs/data/*.toml`).
+    Generate(crate::data_cmds::GenerateArgs),
     /// Summarise a dataset file or directory (frames, particles, fields, dt, bounding box).
     Inspect(crate::data_cmds::InspectArgs),
     /// Compute every metric between a predicted and a ground-truth rollout file.
@@ -26,6 +28,7 @@ pub fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Demo(args) => crate::demo::run(&args),
+        Command::Generate(args) => crate::data_cmds::generate(&args),
         Command::Inspect(args) => crate::data_cmds::inspect(&args),
         Command::Compare(args) => crate::data_cmds::compare_cmd(&args),
     }

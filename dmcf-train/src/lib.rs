@@ -1,7 +1,7 @@
 //! # dmcf-train
 //!
-//! The trainer and the `dmcf` command-line tool. Subcommands so far: `demo`, `inspect`, `compare`;
-//! `generate`, `train`, `eval` and `rollout` arrive with the solver and the trainer.
+//! The trainer and the `dmcf` command-line tool. Subcommands so far: `demo`, `generate`, `inspect`, `compare`;
+//! `train`, `eval` and `rollout` arrive with the trainer.
 
 pub mod cli;
 pub mod data_cmds;

@@ -1,0 +1,334 @@
+//! Scene families (method.md §8): each a seeded, deterministic function from (parameters,
+//! scene index) to an initial state — fluid particles, velocities, boundary particles with
+//! normals — plus the solver settings it runs with.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::sph::scene::{box_boundary, lattice_block};
+use crate::sph::SolverConfig;
+
+/// An initial state ready for the solver.
+#[derive(Debug, Clone)]
+pub struct SceneInit {
+    pub solver: SolverConfig,
+    pub pos: Vec<[f64; 3]>,
+    pub vel: Vec<[f64; 3]>,
+    pub boundary: Vec<[f64; 3]>,
+    pub boundary_normals: Vec<[f64; 3]>,
+    /// Time between stored frames, seconds.
+    pub frame_dt: f64,
+}
+
+fn zero() -> f64 {
+    0.0
+}
+
+/// 1D standing liquid: a column of 1–40 particles resting on two boundary particles (or, with
+/// `free_fall`, falling without a floor). Scene i has `min_particles + i mod (max − min + 1)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Column1d {
+    #[serde(default = "c1_min")]
+    pub min_particles: usize,
+    #[serde(default = "c1_max")]
+    pub max_particles: usize,
+    #[serde(default = "c1_spacing")]
+    pub spacing: f64,
+    #[serde(default)]
+    pub free_fall: bool,
+    /// Explicit particle counts: scene i uses `counts[i mod len]` (overrides min/max).
+    #[serde(default)]
+    pub counts: Option<Vec<usize>>,
+}
+fn c1_min() -> usize {
+    1
+}
+fn c1_max() -> usize {
+    40
+}
+fn c1_spacing() -> f64 {
+    0.005
+}
+
+/// 2D droplets: two discs flying at each other, with or without gravity (no walls without it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Droplets2d {
+    #[serde(default = "d2_spacing")]
+    pub spacing: f64,
+    #[serde(default = "d2_rmin")]
+    pub min_radius: f64,
+    #[serde(default = "d2_rmax")]
+    pub max_radius: f64,
+    #[serde(default = "d2_speed")]
+    pub speed: f64,
+    #[serde(default = "yes")]
+    pub gravity: bool,
+}
+fn d2_spacing() -> f64 {
+    0.005
+}
+fn d2_rmin() -> f64 {
+    0.03
+}
+fn d2_rmax() -> f64 {
+    0.06
+}
+fn d2_speed() -> f64 {
+    1.0
+}
+fn yes() -> bool {
+    true
+}
+
+/// 2D obstacle scenes (WBC-SPH-like): fluid rectangles and random rectangular obstacles in a
+/// box, gravity direction and strength varied per scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Obstacles2d {
+    #[serde(default = "d2_spacing")]
+    pub spacing: f64,
+    /// Box side, metres.
+    #[serde(default = "o2_box")]
+    pub box_size: f64,
+    #[serde(default = "o2_obstacles")]
+    pub max_obstacles: usize,
+    /// Largest deviation of gravity from −y, degrees.
+    #[serde(default = "o2_angle")]
+    pub max_gravity_angle: f64,
+    /// Gravity magnitude range, m/s².
+    #[serde(default = "o2_gmin")]
+    pub min_gravity: f64,
+    #[serde(default = "o2_gmax")]
+    pub max_gravity: f64,
+}
+fn o2_box() -> f64 {
+    0.5
+}
+fn o2_obstacles() -> usize {
+    3
+}
+fn o2_angle() -> f64 {
+    30.0
+}
+fn o2_gmin() -> f64 {
+    5.0
+}
+fn o2_gmax() -> f64 {
+    15.0
+}
+
+/// 3D liquid (Liquid3d-like): 1–3 fluid boxes with random initial velocity in a box.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Liquid3d {
+    /// Particle radius, metres (spacing = 2 × radius).
+    #[serde(default = "l3_radius")]
+    pub particle_radius: f64,
+    #[serde(default = "l3_box")]
+    pub box_size: [f64; 3],
+    #[serde(default = "l3_bodies")]
+    pub max_bodies: usize,
+    #[serde(default = "l3_speed")]
+    pub max_speed: f64,
+    #[serde(default = "l3_visc")]
+    pub viscosity: f64,
+}
+fn l3_radius() -> f64 {
+    0.025
+}
+fn l3_box() -> [f64; 3] {
+    [1.0, 1.5, 1.0]
+}
+fn l3_bodies() -> usize {
+    3
+}
+fn l3_speed() -> f64 {
+    1.0
+}
+fn l3_visc() -> f64 {
+    0.01
+}
+
+/// 3D block sized by particle count, dropped in a box (scale tests up to 1M particles).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Block3d {
+    pub particles: usize,
+    #[serde(default = "l3_radius")]
+    pub particle_radius: f64,
+    /// Initial gap above the floor, metres.
+    #[serde(default = "zero")]
+    pub drop_height: f64,
+}
+
+/// One scene family with its parameters (the TOML section named after the family).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    Column1d(Column1d),
+    Droplets2d(Droplets2d),
+    Obstacles2d(Obstacles2d),
+    Liquid3d(Liquid3d),
+    Block3d(Block3d),
+}
+
+impl Family {
+    /// Spatial dimension of the family's scenes.
+    pub fn dims(&self) -> usize {
+        match self {
+            Family::Column1d(_) => 1,
+            Family::Droplets2d(_) | Family::Obstacles2d(_) => 2,
+            Family::Liquid3d(_) | Family::Block3d(_) => 3,
+        }
+    }
+
+    /// Time between stored frames: 0.0025 s in 1D/2D, 0.02 s in 3D.
+    pub fn frame_dt(&self) -> f64 {
+        if self.dims() == 3 { 0.02 } else { 0.0025 }
+    }
+
+    /// Particle radius (half the spacing), metres.
+    pub fn particle_radius(&self) -> f64 {
+        match self {
+            Family::Column1d(c) => c.spacing / 2.0,
+            Family::Droplets2d(c) => c.spacing / 2.0,
+            Family::Obstacles2d(c) => c.spacing / 2.0,
+            Family::Liquid3d(c) => c.particle_radius,
+            Family::Block3d(c) => c.particle_radius,
+        }
+    }
+
+    /// The initial state of scene `index` of a dataset seeded with `seed`.
+    pub fn scene(&self, seed: u64, index: usize) -> SceneInit {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let frame_dt = self.frame_dt();
+        match self {
+            Family::Column1d(c) => {
+                let mut solver = SolverConfig::new(1, c.spacing);
+                solver.gravity = [0.0, -10.0, 0.0];
+                solver.viscosity = 0.1;
+                solver.max_density_error = 0.01;
+                let span = c.max_particles.saturating_sub(c.min_particles) + 1;
+                let n = match &c.counts {
+                    Some(counts) if !counts.is_empty() => counts[index % counts.len()],
+                    _ => c.min_particles + index % span,
+                };
+                let pos = (0..n).map(|k| [0.0, (k as f64 + 0.5) * c.spacing, 0.0]).collect();
+                let (boundary, boundary_normals) = if c.free_fall {
+                    (Vec::new(), Vec::new())
+                } else {
+                    ((0..2).map(|k| [0.0, -(k as f64 + 0.5) * c.spacing, 0.0]).collect(), vec![[0.0, 1.0, 0.0]; 2])
+                };
+                SceneInit { solver, vel: vec![[0.0; 3]; n], pos, boundary, boundary_normals, frame_dt }
+            }
+            Family::Droplets2d(c) => {
+                let mut solver = SolverConfig::new(2, c.spacing);
+                if !c.gravity {
+                    solver.gravity = [0.0; 3];
+                }
+                let active = solver.active_axes();
+                let mut pos = Vec::new();
+                let mut vel = Vec::new();
+                for side in [-1.0f64, 1.0] {
+                    let r = rng.gen_range(c.min_radius..=c.max_radius);
+                    let centre = [side * (r + 0.05), 0.3 + rng.gen_range(-0.03..0.03), 0.0];
+                    let v = [-side * c.speed * rng.gen_range(0.5..1.0), rng.gen_range(-0.2..0.2) * c.speed, 0.0];
+                    for p in lattice_block([centre[0] - r, centre[1] - r, 0.0], [centre[0] + r, centre[1] + r, 0.0], c.spacing, active) {
+                        if (p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2) <= r * r {
+                            pos.push(p);
+                            vel.push(v);
+                        }
+                    }
+                }
+                let (boundary, boundary_normals) = if c.gravity {
+                    box_boundary([-0.5, 0.0, 0.0], [0.5, 1.0, 0.0], c.spacing, 2, active)
+                } else {
+                    (Vec::new(), Vec::new())
+                };
+                SceneInit { solver, pos, vel, boundary, boundary_normals, frame_dt }
+            }
+            Family::Obstacles2d(c) => {
+                let mut solver = SolverConfig::new(2, c.spacing);
+                let angle = rng.gen_range(-c.max_gravity_angle..=c.max_gravity_angle).to_radians();
+                let g = rng.gen_range(c.min_gravity..=c.max_gravity);
+                solver.gravity = [g * angle.sin(), -g * angle.cos(), 0.0];
+                let active = solver.active_axes();
+                let s = c.box_size;
+                let (mut boundary, mut normals) = box_boundary([0.0; 3], [s, s, 0.0], c.spacing, 2, active);
+                // Obstacles: axis-aligned rectangles, sampled as solid lattice blocks whose
+                // normals point out of the nearest face.
+                let mut obstacles = Vec::new();
+                for _ in 0..rng.gen_range(0..=c.max_obstacles) {
+                    let w = rng.gen_range(0.1..0.3) * s;
+                    let h = rng.gen_range(0.03..0.1) * s;
+                    let x0 = rng.gen_range(0.0..s - w);
+                    let y0 = rng.gen_range(0.1 * s..0.6 * s);
+                    obstacles.push([x0, y0, x0 + w, y0 + h]);
+                    for p in lattice_block([x0, y0, 0.0], [x0 + w, y0 + h, 0.0], c.spacing, active) {
+                        let faces = [(p[0] - x0, [-1.0, 0.0]), (x0 + w - p[0], [1.0, 0.0]), (p[1] - y0, [0.0, -1.0]), (y0 + h - p[1], [0.0, 1.0])];
+                        let n = faces.iter().min_by(|a, b| a.0.partial_cmp(&b.0).unwrap()).unwrap().1;
+                        boundary.push(p);
+                        normals.push([n[0], n[1], 0.0]);
+                    }
+                }
+                // Fluid: one or two rectangles in the upper part, off the obstacles.
+                let mut pos = Vec::new();
+                for _ in 0..rng.gen_range(1..=2) {
+                    let w = rng.gen_range(0.2..0.4) * s;
+                    let h = rng.gen_range(0.15..0.3) * s;
+                    let x0 = rng.gen_range(0.0..s - w);
+                    let y0 = rng.gen_range(0.55 * s..(s - h).max(0.56 * s));
+                    for p in lattice_block([x0, y0, 0.0], [x0 + w, (y0 + h).min(s), 0.0], c.spacing, active) {
+                        let inside_obstacle = obstacles.iter().any(|o| p[0] > o[0] - c.spacing && p[0] < o[2] + c.spacing && p[1] > o[1] - c.spacing && p[1] < o[3] + c.spacing);
+                        let taken = pos.iter().any(|q: &[f64; 3]| (q[0] - p[0]).abs() < 0.5 * c.spacing && (q[1] - p[1]).abs() < 0.5 * c.spacing);
+                        if !inside_obstacle && !taken {
+                            pos.push(p);
+                        }
+                    }
+                }
+                let n = pos.len();
+                SceneInit { solver, pos, vel: vec![[0.0; 3]; n], boundary, boundary_normals: normals, frame_dt }
+            }
+            Family::Liquid3d(c) => {
+                let d = 2.0 * c.particle_radius;
+                let mut solver = SolverConfig::new(3, d);
+                solver.viscosity = c.viscosity;
+                let active = solver.active_axes();
+                let b = c.box_size;
+                let (boundary, boundary_normals) = box_boundary([0.0; 3], b, d, 2, active);
+                let mut pos: Vec<[f64; 3]> = Vec::new();
+                let mut vel = Vec::new();
+                for _ in 0..rng.gen_range(1..=c.max_bodies.max(1)) {
+                    let size: Vec<f64> = (0..3).map(|a| rng.gen_range(0.15..0.35) * b[a].min(1.0)).collect();
+                    let lo: Vec<f64> = (0..3).map(|a| rng.gen_range(0.0..(b[a] - size[a]).max(1e-6))).collect();
+                    let v: Vec<f64> = (0..3).map(|_| rng.gen_range(-c.max_speed..c.max_speed)).collect();
+                    for p in lattice_block([lo[0], lo[1], lo[2]], [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]], d, active) {
+                        let taken = pos.iter().any(|q| (0..3).all(|a| (q[a] - p[a]).abs() < 0.75 * d));
+                        if !taken {
+                            pos.push(p);
+                            vel.push([v[0], v[1], v[2]]);
+                        }
+                    }
+                }
+                SceneInit { solver, pos, vel, boundary, boundary_normals, frame_dt }
+            }
+            Family::Block3d(c) => {
+                let d = 2.0 * c.particle_radius;
+                let solver = SolverConfig::new(3, d);
+                let active = solver.active_axes();
+                let side = (c.particles as f64).cbrt().ceil() as usize;
+                let len = side as f64 * d;
+                let pos: Vec<[f64; 3]> = lattice_block([len * 0.5, c.drop_height, len * 0.5], [len * 1.5, c.drop_height + len, len * 1.5], d, active)
+                    .into_iter()
+                    .take(c.particles)
+                    .collect();
+                let (boundary, boundary_normals) = box_boundary([0.0; 3], [2.0 * len, 2.0 * len + c.drop_height, 2.0 * len], d, 2, active);
+                let n = pos.len();
+                SceneInit { solver, pos, vel: vec![[0.0; 3]; n], boundary, boundary_normals, frame_dt }
+            }
+        }
+    }
+}

@@ -1,0 +1,82 @@
+//! Dataset generation: a quick config writes its splits and manifest, reruns skip finished
+//! scenes, generation is deterministic, and config mistakes name the key and the file.
+
+use dmcf_data::generate::{generate, GenerateConfig, GenerateError};
+use dmcf_data::read_frames;
+
+fn write_config(dir: &std::path::Path, text: &str) -> std::path::PathBuf {
+    let p = dir.join("gen.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const QUICK: &str = r#"
+[dataset]
+out = "ds"
+seed = 3
+frames = 8
+splits = { train = 3, valid = 1, test = 1 }
+
+[column1d]
+max_particles = 6
+"#;
+
+#[test]
+fn writes_splits_and_manifest_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = GenerateConfig::from_file(&write_config(dir.path(), QUICK)).unwrap();
+    assert_eq!(generate(&cfg, false).unwrap(), 5);
+    let ds = dir.path().join("ds");
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ds.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["dims"], 1);
+    assert_eq!(manifest["dt"], 0.0025);
+    let f = read_frames(&ds.join("train/sim_0001_00.msgpack.zst")).unwrap();
+    assert_eq!(f.len(), 8);
+    assert_eq!(f[0].len(), 2, "scene 1 has min_particles + 1 particles");
+    assert!(f[0].boundary.is_some() && f[1].boundary.is_none());
+    assert_eq!(f[3].grav, Some([0.0, -10.0, 0.0]));
+    // Resting on the floor: the column stays above it and barely moves.
+    for fr in &f {
+        assert!(fr.pos.iter().all(|p| p[1] > 0.0 && p[0] == 0.0 && p[2] == 0.0));
+    }
+    assert!(ds.join("test/sim_0004_00.msgpack.zst").exists());
+    // Resume: nothing left to do; delete one and it is regenerated identically.
+    assert_eq!(generate(&cfg, false).unwrap(), 0);
+    let again = ds.join("valid/sim_0003_00.msgpack.zst");
+    let before = read_frames(&again).unwrap();
+    std::fs::remove_file(&again).unwrap();
+    assert_eq!(generate(&cfg, false).unwrap(), 1);
+    assert_eq!(read_frames(&again).unwrap(), before);
+}
+
+#[test]
+fn config_errors_name_key_and_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = QUICK.replace("max_particles", "max_particle");
+    let e = GenerateConfig::from_file(&write_config(dir.path(), &bad)).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, GenerateError::Config { .. }));
+    assert!(msg.contains("gen.toml") && msg.contains("max_particle"), "{msg}");
+    let none = "[dataset]\nout = \"x\"\nframes = 2\nsplits = { test = 1 }\n";
+    let msg = GenerateConfig::from_file(&write_config(dir.path(), none)).unwrap_err().to_string();
+    assert!(msg.contains("exactly one scene family"), "{msg}");
+}
+
+/// Every family's quick scene builds and runs a few frames without error.
+#[test]
+fn every_family_runs() {
+    use dmcf_data::generate::simulate_scene;
+    use dmcf_data::scenes::*;
+    let families = [
+        Family::Droplets2d(toml::from_str("spacing = 0.02").unwrap()),
+        Family::Obstacles2d(toml::from_str("spacing = 0.02\nbox_size = 0.3").unwrap()),
+        Family::Liquid3d(toml::from_str("particle_radius = 0.05\nbox_size = [0.5, 0.6, 0.5]\nmax_bodies = 2").unwrap()),
+        Family::Block3d(toml::from_str("particles = 300\nparticle_radius = 0.05").unwrap()),
+        Family::Column1d(toml::from_str("free_fall = true\ncounts = [3]").unwrap()),
+    ];
+    for fam in families {
+        let frames = simulate_scene(&fam, 0, 1, 3, "t").unwrap();
+        assert_eq!(frames.len(), 3);
+        assert!(!frames[0].pos.is_empty(), "{fam:?}");
+    }
+}
