@@ -13,6 +13,7 @@ pub mod scenes;
 pub mod sph;
 pub mod generate;
 pub mod summary;
+pub mod vtk;
 pub mod compare;
 
 pub use error::DataError;

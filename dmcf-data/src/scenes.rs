@@ -302,7 +302,7 @@ impl Family {
                 let mut pos: Vec<[f64; 3]> = Vec::new();
                 let mut vel = Vec::new();
                 for _ in 0..rng.gen_range(1..=c.max_bodies.max(1)) {
-                    let size: Vec<f64> = (0..3).map(|a| rng.gen_range(0.15..0.35) * b[a].min(1.0)).collect();
+                    let size: Vec<f64> = (0..3).map(|a| rng.gen_range(0.25..0.6) * b[a]).collect();
                     let lo: Vec<f64> = (0..3).map(|a| rng.gen_range(0.0..(b[a] - size[a]).max(1e-6))).collect();
                     let v: Vec<f64> = (0..3).map(|_| rng.gen_range(-c.max_speed..c.max_speed)).collect();
                     for p in lattice_block([lo[0], lo[1], lo[2]], [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]], d, active) {

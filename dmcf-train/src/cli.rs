@@ -19,6 +19,8 @@ pub enum Command {
     Generate(crate::data_cmds::GenerateArgs),
     /// Summarise a dataset file or directory (frames, particles, fields, dt, bounding box).
     Inspect(crate::data_cmds::InspectArgs),
+    /// Export a dataset file's frames as VTK XML (`.vtp`) for ParaView.
+    Vtk(crate::data_cmds::VtkArgs),
     /// Compute every metric between a predicted and a ground-truth rollout file.
     Compare(crate::data_cmds::CompareArgs),
 }
@@ -31,5 +33,6 @@ pub fn main() -> Result<()> {
         Command::Generate(args) => crate::data_cmds::generate(&args),
         Command::Inspect(args) => crate::data_cmds::inspect(&args),
         Command::Compare(args) => crate::data_cmds::compare_cmd(&args),
+        Command::Vtk(args) => crate::data_cmds::vtk(&args),
     }
 }

@@ -149,3 +149,24 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
     );
     Ok(())
 }
+
+/// Options of `dmcf vtk`.
+#[derive(clap::Args, Debug)]
+pub struct VtkArgs {
+    /// A `*.msgpack.zst` file.
+    pub file: PathBuf,
+    /// Output directory for `<name>_<frame>.vtp`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Support radius of the density field, metres (default: twice the median particle spacing).
+    #[arg(long)]
+    pub radius: Option<f32>,
+}
+
+pub fn vtk(args: &VtkArgs) -> Result<()> {
+    let frames = read(&args.file)?;
+    let stem = args.file.file_name().map(|n| n.to_string_lossy().trim_end_matches(".msgpack.zst").to_string()).unwrap_or_else(|| "frame".into());
+    let files = dmcf_data::vtk::write_vtp_series(&frames, &args.out, &stem, args.radius)?;
+    println!("{} frames written to {}", files.len(), args.out.display());
+    Ok(())
+}
