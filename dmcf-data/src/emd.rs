@@ -71,9 +71,11 @@ pub fn linear_assignment(n: usize, c: impl Fn(usize, usize) -> f64) -> Assignmen
     }
 
     // Augmenting row reduction, twice. Each step keeps every assigned row on a column of
-    // minimum reduced cost, so it may stop at any point; a step cap guards against the cycling
-    // that float ties can cause.
-    let mut budget = 64 * n + 1024;
+    // minimum reduced cost, so it may stop at any point. It is capped at ~N steps of O(N) each:
+    // past that, the shortest-path phase finishes the remaining rows faster (measured on
+    // N = 5000: 0.3–1.0 s with the cap at N, 2–3.7 s at 64 N), and the cap also guards against
+    // the cycling that float ties can cause.
+    let mut budget = n + 1024;
     for _ in 0..2 {
         let prev = std::mem::take(&mut free);
         let mut queue: std::collections::VecDeque<usize> = prev.into();
@@ -234,7 +236,19 @@ pub fn emd_squared(x: &[[f32; 3]], y: &[[f32; 3]]) -> f64 {
     if x.is_empty() {
         return 0.0;
     }
-    linear_assignment(x.len(), |i, j| dist2(&x[i], &y[j])).cost / x.len() as f64
+    // f64 copies once, so the cost is three subtractions and three multiply-adds per call.
+    let (xs, ys) = (to_f64(x), to_f64(y));
+    linear_assignment(x.len(), |i, j| {
+        let (a, b) = (&xs[i], &ys[j]);
+        let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+        dx * dx + dy * dy + dz * dz
+    })
+    .cost
+        / x.len() as f64
+}
+
+fn to_f64(p: &[[f32; 3]]) -> Vec<[f64; 4]> {
+    p.iter().map(|q| [q[0] as f64, q[1] as f64, q[2] as f64, 0.0]).collect()
 }
 
 /// The DMCF-code variant: `(1/N) Σ_i |x_i − y_φ(i)|` under the bijection that is optimal for
