@@ -7,8 +7,7 @@ mod common;
 use burn::tensor::{DType, Device, Tensor, TensorData};
 use common::{worst_ratio, Fixture};
 use dmcf_core::{
-    fixed_radius_search, Ascc, AsccConfig, CConv, CConvConfig, CoordinateMapping, DeviceStencil, Interpolation,
-    Window,
+    fixed_radius_search, Ascc, AsccConfig, CConv, CConvConfig, CoordinateMapping, DeviceStencil, Interpolation, Window,
 };
 use serde_json::Value;
 

@@ -98,7 +98,10 @@ fn main() {
         let (t_taps, s) = time(|| if ascc { ascc_cfg.stencil(&nl) } else { cconv_cfg.stencil(&nl) });
         let (t_prep, (st, st_ad)) = time(|| {
             let shared = std::sync::Arc::new(s);
-            let (a, b) = (DeviceStencil::from_shared(shared.clone(), &dev, DType::F32), DeviceStencil::from_shared(shared, &ad, DType::F32));
+            let (a, b) = (
+                DeviceStencil::from_shared(shared.clone(), &dev, DType::F32),
+                DeviceStencil::from_shared(shared, &ad, DType::F32),
+            );
             let (cin, cout) = if ascc { (32, 3) } else { (8, 32) };
             a.prepare(cin, cout);
             b.prepare(cin, cout);
@@ -120,7 +123,11 @@ fn main() {
         let feats_ad = Tensor::<2>::from_data(feats.into_data(), &ad).require_grad();
         let (layer_c, layer_a) = (cconv_cfg.init(&ad), ascc_cfg.init(&ad));
         let (t, _) = time(|| {
-            let out = if ascc { layer_a.forward(feats_ad.clone(), &st_ad) } else { layer_c.forward(feats_ad.clone(), &st_ad) };
+            let out = if ascc {
+                layer_a.forward(feats_ad.clone(), &st_ad)
+            } else {
+                layer_c.forward(feats_ad.clone(), &st_ad)
+            };
             let grads = out.sum().backward();
             feats_ad.grad(&grads).unwrap().into_data()
         });

@@ -93,16 +93,16 @@ impl AsccConfig {
         Ok(())
     }
 
-    /// The filter geometry (extent `2R`).
+    /// The filter geometry (extent `2R`, centred).
     pub fn geometry(&self) -> FilterGeometry {
-        FilterGeometry {
-            kernel_size: self.kernel_size,
-            extent: 2.0 * self.radius,
-            mapping: self.coordinate_mapping,
-            interpolation: self.interpolation,
-            align_corners: self.align_corners,
-            offset: [0.0; 3],
-        }
+        FilterGeometry::of_ball(
+            self.kernel_size,
+            self.radius,
+            self.coordinate_mapping,
+            self.interpolation,
+            self.align_corners,
+            [0.0; 3],
+        )
     }
 
     /// Shape of the trainable half kernel `[.., Cin, Cout]`.
@@ -206,8 +206,7 @@ mod tests {
     /// Output `[N, Cout]` of a random ASCC (`W_h ~ U(−1, 1)`) on `pts` with N(0, 1) features.
     fn run(cfg: &AsccConfig, pts: &[Point], seed: u64, device: &Device) -> Vec<f64> {
         let mut rng = rng(seed);
-        let half: Vec<f64> =
-            (0..cfg.half_kernel_shape().iter().product()).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let half: Vec<f64> = (0..cfg.half_kernel_shape().iter().product()).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let layer = Ascc::from_half_kernel(cfg.clone(), from_values(half, cfg.half_kernel_shape(), device, DType::F32))
             .unwrap();
         let nl = fixed_radius_search(pts, pts, cfg.radius, true).unwrap();

@@ -82,14 +82,14 @@ impl CConvConfig {
 
     /// The filter geometry (extent `2R`).
     pub fn geometry(&self) -> FilterGeometry {
-        FilterGeometry {
-            kernel_size: self.kernel_size,
-            extent: 2.0 * self.radius,
-            mapping: self.coordinate_mapping,
-            interpolation: self.interpolation,
-            align_corners: self.align_corners,
-            offset: self.offset,
-        }
+        FilterGeometry::of_ball(
+            self.kernel_size,
+            self.radius,
+            self.coordinate_mapping,
+            self.interpolation,
+            self.align_corners,
+            self.offset,
+        )
     }
 
     /// Taps of this layer's filter on a neighbour list.
@@ -151,7 +151,10 @@ impl CConv {
         let [kz, ky, kx] = config.kernel_size;
         let want = [kz, ky, kx, config.in_channels, config.out_channels];
         if kernel.dims() != want {
-            return Err(ConfigError::new("kernel", format!("shape {:?} does not match the config's {want:?}", kernel.dims())));
+            return Err(ConfigError::new(
+                "kernel",
+                format!("shape {:?} does not match the config's {want:?}", kernel.dims()),
+            ));
         }
         match (&bias, config.bias) {
             (Some(b), true) if b.dims() == [config.out_channels] => {}
@@ -168,13 +171,7 @@ impl CConv {
 
     /// `features` `[M, Cin]` of the data points → `[N, Cout]` at the query points of `stencil`.
     pub fn forward(&self, features: Tensor<2>, stencil: &DeviceStencil) -> Tensor<2> {
-        cconv(
-            features,
-            self.kernel.val(),
-            self.bias.as_ref().map(|b| b.val()),
-            stencil,
-            self.config.normalize,
-        )
+        cconv(features, self.kernel.val(), self.bias.as_ref().map(|b| b.val()), stencil, self.config.normalize)
     }
 }
 
@@ -328,8 +325,9 @@ mod tests {
         assert_eq!(cfg.validate().unwrap_err().field, "kernel_size");
         let cfg = CConvConfig::new(2, 3, -1.0);
         assert_eq!(cfg.validate().unwrap_err().field, "radius");
-        let e = toml::from_str::<CConvConfig>("in_channels = 1\nout_channels = 2\nradius = 0.1\nkernal_size = [4, 4, 4]\n")
-            .unwrap_err();
+        let e =
+            toml::from_str::<CConvConfig>("in_channels = 1\nout_channels = 2\nradius = 0.1\nkernal_size = [4, 4, 4]\n")
+                .unwrap_err();
         assert!(e.to_string().contains("kernal_size"), "{e}");
     }
 }

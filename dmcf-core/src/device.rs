@@ -47,8 +47,5 @@ pub fn is_ndarray(device: &Device) -> bool {
 
 /// Reads a float tensor back to the host as `f32` values (row-major), whatever its dtype.
 pub fn host_f32<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("a float tensor converted to f32 reads back as f32")
+    t.into_data().convert::<f32>().try_into_vec::<f32>().expect("a float tensor converted to f32 reads back as f32")
 }

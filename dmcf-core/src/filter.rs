@@ -107,6 +107,18 @@ impl Taps {
 }
 
 impl FilterGeometry {
+    /// The geometry of a filter over the ball of search radius `radius` (extent `2R`).
+    pub fn of_ball(
+        kernel_size: [usize; 3],
+        radius: f32,
+        mapping: CoordinateMapping,
+        interpolation: Interpolation,
+        align_corners: bool,
+        offset: [f32; 3],
+    ) -> Self {
+        FilterGeometry { kernel_size, extent: 2.0 * radius, mapping, interpolation, align_corners, offset }
+    }
+
     /// Number of kernel cells `Kz·Ky·Kx`.
     pub fn volume(&self) -> usize {
         self.kernel_size.iter().product()

@@ -8,8 +8,8 @@
 //! (data set, query set, radius) shares: offsets per query, neighbour indices, relative
 //! positions `d = p − x` (neighbour minus centre) and `|d|²`.
 
-use kiddo::SquaredEuclidean;
 use kiddo::ImmutableKdTree;
+use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 use thiserror::Error;
 
@@ -98,6 +98,18 @@ fn check_finite(set: &'static str, pts: &[Point]) -> Result<(), NeighborError> {
     }
 }
 
+/// A positive finite radius, finite coordinates, and few enough points for `u32` indices.
+fn check_inputs(data: &[Point], queries: &[Point], radius: f32) -> Result<(), NeighborError> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(NeighborError::BadRadius(radius));
+    }
+    if data.len() > u32::MAX as usize {
+        return Err(NeighborError::TooManyPoints(data.len()));
+    }
+    check_finite("data", data)?;
+    check_finite("query", queries)
+}
+
 /// Fixed-radius search of `data` around every point of `queries`.
 ///
 /// A k-d tree over `data` is queried in parallel over queries with a radius inflated by a few
@@ -111,14 +123,7 @@ pub fn fixed_radius_search(
     radius: f32,
     ignore_query_point: bool,
 ) -> Result<NeighborList, NeighborError> {
-    if !(radius.is_finite() && radius > 0.0) {
-        return Err(NeighborError::BadRadius(radius));
-    }
-    if data.len() > u32::MAX as usize {
-        return Err(NeighborError::TooManyPoints(data.len()));
-    }
-    check_finite("data", data)?;
-    check_finite("query", queries)?;
+    check_inputs(data, queries, radius)?;
     let r2 = radius * radius;
     let per_query: Vec<Vec<u32>> = if data.is_empty() {
         vec![Vec::new(); queries.len()]
@@ -158,11 +163,7 @@ pub fn brute_force_search(
     radius: f32,
     ignore_query_point: bool,
 ) -> Result<NeighborList, NeighborError> {
-    if !(radius.is_finite() && radius > 0.0) {
-        return Err(NeighborError::BadRadius(radius));
-    }
-    check_finite("data", data)?;
-    check_finite("query", queries)?;
+    check_inputs(data, queries, radius)?;
     let r2 = radius * radius;
     let per_query = queries
         .iter()

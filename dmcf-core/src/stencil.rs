@@ -91,7 +91,11 @@ impl Stencil {
                         let j = neighbors.indices[e];
                         let d = neighbors.rel[e];
                         let mirror = mirrored && (j as usize) < i;
-                        let taps = if mirror { geometry.taps([-d[0], -d[1], -d[2]], importance) } else { geometry.taps(d, importance) };
+                        let taps = if mirror {
+                            geometry.taps([-d[0], -d[1], -d[2]], importance)
+                        } else {
+                            geometry.taps(d, importance)
+                        };
                         for (cell, w) in taps.iter() {
                             out.0.push(i as u32);
                             out.1.push(j);
@@ -227,8 +231,7 @@ impl DeviceStencil {
 
     /// Like [`DeviceStencil::new`], sharing the host taps.
     pub fn from_shared(stencil: Arc<Stencil>, device: &Device, dtype: DType) -> Self {
-        let inv: Vec<f32> =
-            stencil.importance_sum.iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
+        let inv: Vec<f32> = stencil.importance_sum.iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
         DeviceStencil {
             num_queries: stencil.num_queries,
             num_sources: stencil.num_sources,
@@ -315,10 +318,14 @@ impl DeviceStencil {
         let t = self.tensors();
         let k = self.kernel_volume as i64;
         let (src_idx, dst_idx, rows) = match layout {
-            TapLayout::Im2col => {
-                (t.source.clone(), t.query.clone().mul_scalar(k) + t.cell.clone(), self.num_queries * self.kernel_volume)
+            TapLayout::Im2col => (
+                t.source.clone(),
+                t.query.clone().mul_scalar(k) + t.cell.clone(),
+                self.num_queries * self.kernel_volume,
+            ),
+            TapLayout::Transposed => {
+                (t.source.clone().mul_scalar(k) + t.cell.clone(), t.query.clone(), self.num_queries)
             }
-            TapLayout::Transposed => (t.source.clone().mul_scalar(k) + t.cell.clone(), t.query.clone(), self.num_queries),
         };
         let channels = src.dims()[1];
         let zeros = Tensor::<2>::zeros([rows, channels], (&src.device(), src.dtype()));
@@ -359,7 +366,11 @@ pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil
     let [kv, kcin, cout] = kernel.dims();
     assert_eq!(kv, stencil.kernel_volume, "kernel has {kv} cells, stencil {}", stencil.kernel_volume);
     assert_eq!(kcin, cin, "kernel expects {kcin} input channels, features have {cin}");
-    assert_eq!(m, stencil.num_sources, "features have {m} rows, the neighbour list {} data points", stencil.num_sources);
+    assert_eq!(
+        m, stencil.num_sources,
+        "features have {m} rows, the neighbour list {} data points",
+        stencil.num_sources
+    );
     let n = stencil.num_queries;
     if stencil.num_taps() == 0 {
         return Tensor::zeros([n, cout], (&features.device(), features.dtype()));

@@ -108,14 +108,17 @@ impl TapOperator {
         }
         let (fwd_rows, fwd_local, fwd_in): (usize, Vec<u32>, Vec<u32>) = match layout {
             TapLayout::Im2col => (k, stencil.cell.clone(), stencil.source.clone()),
-            TapLayout::Transposed => (
-                1,
-                vec![0; t],
-                stencil.source.par_iter().zip(&stencil.cell).map(|(&j, &c)| j * k as u32 + c).collect(),
-            ),
+            TapLayout::Transposed => {
+                (1, vec![0; t], stencil.source.par_iter().zip(&stencil.cell).map(|(&j, &c)| j * k as u32 + c).collect())
+            }
         };
-        let forward =
-            TapGroups { rows_per_group: fwd_rows, offsets, local_row: fwd_local, in_row: fwd_in, weight: stencil.weight.clone() };
+        let forward = TapGroups {
+            rows_per_group: fwd_rows,
+            offsets,
+            local_row: fwd_local,
+            in_row: fwd_in,
+            weight: stencil.weight.clone(),
+        };
 
         // Adjoint: counting sort of the taps by source.
         let mut adj_offsets = vec![0usize; m + 1];
@@ -136,7 +139,10 @@ impl TapOperator {
             TapLayout::Im2col => (
                 1,
                 vec![0; t],
-                order.par_iter().map(|&tap| stencil.query[tap as usize] * k as u32 + stencil.cell[tap as usize]).collect(),
+                order
+                    .par_iter()
+                    .map(|&tap| stencil.query[tap as usize] * k as u32 + stencil.cell[tap as usize])
+                    .collect(),
             ),
             TapLayout::Transposed => (
                 k,
@@ -193,7 +199,8 @@ mod tests {
             let ax = op.forward.apply(&x, c);
             let mut direct = vec![0.0f64; ax.len()];
             for t in 0..st.num_taps() {
-                let (i, j, cell, w) = (st.query[t] as usize, st.source[t] as usize, st.cell[t] as usize, st.weight[t] as f64);
+                let (i, j, cell, w) =
+                    (st.query[t] as usize, st.source[t] as usize, st.cell[t] as usize, st.weight[t] as f64);
                 let (o, s) = match layout {
                     TapLayout::Im2col => (i * k + cell, j),
                     TapLayout::Transposed => (i, j * k + cell),

@@ -73,7 +73,8 @@ fn compare(ascc: bool, kernel_len: usize) {
     let cpu = run(&device(BackendKind::Ndarray).unwrap(), ascc, &pts, &kernel);
     let gpu = run(&device(BackendKind::Wgpu).unwrap(), ascc, &pts, &kernel);
     let layer = if ascc { "ASCC" } else { "CConv" };
-    for (name, a, b) in [("output", &gpu.0, &cpu.0), ("feature grad", &gpu.1, &cpu.1), ("kernel grad", &gpu.2, &cpu.2)] {
+    for (name, a, b) in [("output", &gpu.0, &cpu.0), ("feature grad", &gpu.1, &cpu.1), ("kernel grad", &gpu.2, &cpu.2)]
+    {
         let e = normwise(a, b);
         eprintln!("{layer} {name}: wgpu vs ndarray normwise {e:e}");
         assert!(e < 1e-4, "{layer} {name}: wgpu vs ndarray normwise {e:e}");

@@ -9,7 +9,8 @@ fn main() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/emd");
     let bytes = std::fs::read(dir.join("emd_pot.safetensors")).unwrap();
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("emd_pot.json")).unwrap()).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("emd_pot.json")).unwrap()).unwrap();
     let points = |name: &str| -> Vec<[f32; 3]> {
         st.tensor(name)
             .unwrap()

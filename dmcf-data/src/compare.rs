@@ -50,7 +50,8 @@ pub struct Comparison {
 /// # Errors
 /// A message naming the frame where the particle counts differ.
 pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<Comparison, String> {
-    let boundary: Vec<[f32; 3]> = truth.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
+    let boundary: Vec<[f32; 3]> =
+        truth.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
     let n = pred.len().min(truth.len());
     let mut frames = Vec::with_capacity(n);
     for t in 0..n {

@@ -135,7 +135,12 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn field(&self, field: &str, message: impl Into<String>) -> DataError {
-        DataError::Field { file: self.file.to_path_buf(), frame: self.frame, field: field.into(), message: message.into() }
+        DataError::Field {
+            file: self.file.to_path_buf(),
+            frame: self.frame,
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -174,7 +179,11 @@ fn nd_array<'v>(ctx: &Ctx, field: &str, v: &'v Value) -> Result<NdArray<'v>, Dat
         (Some(Value::Boolean(false)), _) => Vec::new(),
         (Some(Value::Boolean(true)), Some(Value::Array(dims))) => dims
             .iter()
-            .map(|d| d.as_u64().map(|d| d as usize).ok_or_else(|| ctx.field(field, "numpy `shape` entries must be non-negative integers")))
+            .map(|d| {
+                d.as_u64()
+                    .map(|d| d as usize)
+                    .ok_or_else(|| ctx.field(field, "numpy `shape` entries must be non-negative integers"))
+            })
             .collect::<Result<_, _>>()?,
         (Some(Value::Boolean(true)), _) => return Err(ctx.field(field, "numpy array has no `shape` array")),
         _ => return Err(ctx.field(field, "msgpack-numpy map has no boolean `nd`")),

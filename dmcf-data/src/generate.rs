@@ -103,7 +103,10 @@ impl GenerateConfig {
             cfg.dataset.out = path.parent().unwrap_or(Path::new(".")).join(&cfg.dataset.out);
         }
         if cfg.dataset.frames == 0 {
-            return Err(GenerateError::Config { file: path.to_path_buf(), message: "dataset.frames must be at least 1".into() });
+            return Err(GenerateError::Config {
+                file: path.to_path_buf(),
+                message: "dataset.frames must be at least 1".into(),
+            });
         }
         Ok(cfg)
     }
@@ -124,7 +127,13 @@ pub struct Manifest {
 }
 
 /// Simulates one scene into frames.
-pub fn simulate_scene(family: &Family, seed: u64, index: usize, frames: usize, scene_id: &str) -> Result<Vec<Frame>, SolverError> {
+pub fn simulate_scene(
+    family: &Family,
+    seed: u64,
+    index: usize,
+    frames: usize,
+    scene_id: &str,
+) -> Result<Vec<Frame>, SolverError> {
     let init = family.scene(seed, index);
     let g = init.solver.gravity;
     let grav = Some([g[0] as f32, g[1] as f32, g[2] as f32]);

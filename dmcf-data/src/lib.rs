@@ -4,17 +4,17 @@
 //! the reference DFSPH solver ([`sph`]), scene families ([`scenes`]) and dataset generation
 //! ([`generate`]), and evaluation metrics ([`metrics`], [`emd`], [`compare`]).
 
+pub mod compare;
 pub mod emd;
 pub mod error;
 pub mod format;
+pub mod generate;
 pub mod io;
 pub mod metrics;
 pub mod scenes;
 pub mod sph;
-pub mod generate;
 pub mod summary;
 pub mod vtk;
-pub mod compare;
 
 pub use error::DataError;
 pub use format::{Boundary, Frame, Vec3};

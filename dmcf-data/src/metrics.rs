@@ -80,7 +80,8 @@ pub fn velocity_kl_components(v_pred: &[Vec3], v_true: &[Vec3], bins: usize) -> 
             continue;
         }
         let p = histogram(v_true.iter().map(|v| v[c] as f64 - lo), bins, hi - lo);
-        let q: Vec<f64> = histogram(v_pred.iter().map(|v| v[c] as f64 - lo), bins, hi - lo).iter().map(|x| x + 1e-10).collect();
+        let q: Vec<f64> =
+            histogram(v_pred.iter().map(|v| v[c] as f64 - lo), bins, hi - lo).iter().map(|x| x + 1e-10).collect();
         let qs: f64 = q.iter().sum();
         let q: Vec<f64> = q.iter().map(|x| x / qs).collect();
         total += kl(&p, &q);
@@ -107,7 +108,11 @@ pub fn density(points: &[Vec3], boundary: &[Vec3], r: f32) -> Vec<f64> {
                 .into_iter()
                 .map(|n| {
                     let q = norm2(sub(&all[n.item as usize], x)) / r2;
-                    if q <= 1.0 { (1.0 - q).powi(3) } else { 0.0 }
+                    if q <= 1.0 {
+                        (1.0 - q).powi(3)
+                    } else {
+                        0.0
+                    }
                 })
                 .sum()
         })

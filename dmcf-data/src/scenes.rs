@@ -187,7 +187,11 @@ impl Family {
 
     /// Time between stored frames: 0.0025 s in 1D/2D, 0.02 s in 3D.
     pub fn frame_dt(&self) -> f64 {
-        if self.dims() == 3 { 0.02 } else { 0.0025 }
+        if self.dims() == 3 {
+            0.02
+        } else {
+            0.0025
+        }
     }
 
     /// Particle radius (half the spacing), metres.
@@ -236,7 +240,12 @@ impl Family {
                     let r = rng.gen_range(c.min_radius..=c.max_radius);
                     let centre = [side * (r + 0.05), 0.3 + rng.gen_range(-0.03..0.03), 0.0];
                     let v = [-side * c.speed * rng.gen_range(0.5..1.0), rng.gen_range(-0.2..0.2) * c.speed, 0.0];
-                    for p in lattice_block([centre[0] - r, centre[1] - r, 0.0], [centre[0] + r, centre[1] + r, 0.0], c.spacing, active) {
+                    for p in lattice_block(
+                        [centre[0] - r, centre[1] - r, 0.0],
+                        [centre[0] + r, centre[1] + r, 0.0],
+                        c.spacing,
+                        active,
+                    ) {
                         if (p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2) <= r * r {
                             pos.push(p);
                             vel.push(v);
@@ -268,7 +277,12 @@ impl Family {
                     let y0 = rng.gen_range(0.1 * s..0.6 * s);
                     obstacles.push([x0, y0, x0 + w, y0 + h]);
                     for p in lattice_block([x0, y0, 0.0], [x0 + w, y0 + h, 0.0], c.spacing, active) {
-                        let faces = [(p[0] - x0, [-1.0, 0.0]), (x0 + w - p[0], [1.0, 0.0]), (p[1] - y0, [0.0, -1.0]), (y0 + h - p[1], [0.0, 1.0])];
+                        let faces = [
+                            (p[0] - x0, [-1.0, 0.0]),
+                            (x0 + w - p[0], [1.0, 0.0]),
+                            (p[1] - y0, [0.0, -1.0]),
+                            (y0 + h - p[1], [0.0, 1.0]),
+                        ];
                         let n = faces.iter().min_by(|a, b| a.0.partial_cmp(&b.0).unwrap()).unwrap().1;
                         boundary.push(p);
                         normals.push([n[0], n[1], 0.0]);
@@ -282,8 +296,15 @@ impl Family {
                     let x0 = rng.gen_range(0.0..s - w);
                     let y0 = rng.gen_range(0.55 * s..(s - h).max(0.56 * s));
                     for p in lattice_block([x0, y0, 0.0], [x0 + w, (y0 + h).min(s), 0.0], c.spacing, active) {
-                        let inside_obstacle = obstacles.iter().any(|o| p[0] > o[0] - c.spacing && p[0] < o[2] + c.spacing && p[1] > o[1] - c.spacing && p[1] < o[3] + c.spacing);
-                        let taken = pos.iter().any(|q: &[f64; 3]| (q[0] - p[0]).abs() < 0.5 * c.spacing && (q[1] - p[1]).abs() < 0.5 * c.spacing);
+                        let inside_obstacle = obstacles.iter().any(|o| {
+                            p[0] > o[0] - c.spacing
+                                && p[0] < o[2] + c.spacing
+                                && p[1] > o[1] - c.spacing
+                                && p[1] < o[3] + c.spacing
+                        });
+                        let taken = pos.iter().any(|q: &[f64; 3]| {
+                            (q[0] - p[0]).abs() < 0.5 * c.spacing && (q[1] - p[1]).abs() < 0.5 * c.spacing
+                        });
                         if !inside_obstacle && !taken {
                             pos.push(p);
                         }
@@ -305,7 +326,12 @@ impl Family {
                     let size: Vec<f64> = (0..3).map(|a| rng.gen_range(0.25..0.6) * b[a]).collect();
                     let lo: Vec<f64> = (0..3).map(|a| rng.gen_range(0.0..(b[a] - size[a]).max(1e-6))).collect();
                     let v: Vec<f64> = (0..3).map(|_| rng.gen_range(-c.max_speed..c.max_speed)).collect();
-                    for p in lattice_block([lo[0], lo[1], lo[2]], [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]], d, active) {
+                    for p in lattice_block(
+                        [lo[0], lo[1], lo[2]],
+                        [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]],
+                        d,
+                        active,
+                    ) {
                         let taken = pos.iter().any(|q| (0..3).all(|a| (q[a] - p[a]).abs() < 0.75 * d));
                         if !taken {
                             pos.push(p);
@@ -321,11 +347,17 @@ impl Family {
                 let active = solver.active_axes();
                 let side = (c.particles as f64).cbrt().ceil() as usize;
                 let len = side as f64 * d;
-                let pos: Vec<[f64; 3]> = lattice_block([len * 0.5, c.drop_height, len * 0.5], [len * 1.5, c.drop_height + len, len * 1.5], d, active)
-                    .into_iter()
-                    .take(c.particles)
-                    .collect();
-                let (boundary, boundary_normals) = box_boundary([0.0; 3], [2.0 * len, 2.0 * len + c.drop_height, 2.0 * len], d, 2, active);
+                let pos: Vec<[f64; 3]> = lattice_block(
+                    [len * 0.5, c.drop_height, len * 0.5],
+                    [len * 1.5, c.drop_height + len, len * 1.5],
+                    d,
+                    active,
+                )
+                .into_iter()
+                .take(c.particles)
+                .collect();
+                let (boundary, boundary_normals) =
+                    box_boundary([0.0; 3], [2.0 * len, 2.0 * len + c.drop_height, 2.0 * len], d, 2, active);
                 let n = pos.len();
                 SceneInit { solver, pos, vel: vec![[0.0; 3]; n], boundary, boundary_normals, frame_dt }
             }

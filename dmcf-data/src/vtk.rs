@@ -20,7 +20,10 @@ pub fn median_spacing(points: &[Vec3]) -> Option<f32> {
     let mut d: Vec<f32> = points
         .iter()
         .map(|p| {
-            let nn = tree.query(p).nearest_n::<kiddo::SquaredEuclidean<f32>>(std::num::NonZeroUsize::new(2).unwrap()).execute();
+            let nn = tree
+                .query(p)
+                .nearest_n::<kiddo::SquaredEuclidean<f32>>(std::num::NonZeroUsize::new(2).unwrap())
+                .execute();
             nn.iter().map(|n| n.distance).filter(|&x| x > 0.0).fold(f32::INFINITY, f32::min).sqrt()
         })
         .filter(|x| x.is_finite())
@@ -60,7 +63,9 @@ pub fn frame_to_vtp(frame: &Frame, boundary: &[Vec3], radius: f32) -> String {
     for i in 0..n {
         s.push_str(if i < frame.len() { "0\n" } else { "1\n" });
     }
-    s.push_str("</DataArray>\n</PointData>\n<Verts>\n<DataArray type=\"Int32\" Name=\"connectivity\" format=\"ascii\">\n");
+    s.push_str(
+        "</DataArray>\n</PointData>\n<Verts>\n<DataArray type=\"Int32\" Name=\"connectivity\" format=\"ascii\">\n",
+    );
     for i in 0..n {
         let _ = writeln!(s, "{i}");
     }
@@ -74,11 +79,15 @@ pub fn frame_to_vtp(frame: &Frame, boundary: &[Vec3], radius: f32) -> String {
 
 /// Writes every frame of `frames` as `<dir>/<stem>_<frame>.vtp` (atomically); the boundary of
 /// the first frame that has one is drawn in all. Returns the files written.
-pub fn write_vtp_series(frames: &[Frame], dir: &Path, stem: &str, radius: Option<f32>) -> Result<Vec<std::path::PathBuf>, DataError> {
-    let boundary: Vec<Vec3> = frames.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
-    let radius = radius
-        .or_else(|| frames.first().and_then(|f| median_spacing(&f.pos)).map(|d| 2.0 * d))
-        .unwrap_or(0.1);
+pub fn write_vtp_series(
+    frames: &[Frame],
+    dir: &Path,
+    stem: &str,
+    radius: Option<f32>,
+) -> Result<Vec<std::path::PathBuf>, DataError> {
+    let boundary: Vec<Vec3> =
+        frames.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
+    let radius = radius.or_else(|| frames.first().and_then(|f| median_spacing(&f.pos)).map(|d| 2.0 * d)).unwrap_or(0.1);
     frames
         .iter()
         .enumerate()

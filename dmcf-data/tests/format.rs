@@ -22,10 +22,14 @@ fn as_f32(v: &Value) -> f32 {
 }
 
 fn rows(v: &Value) -> Vec<[f32; 3]> {
-    v.as_array().unwrap().iter().map(|r| {
-        let r = r.as_array().unwrap();
-        [as_f32(&r[0]), as_f32(&r[1]), as_f32(&r[2])]
-    }).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            let r = r.as_array().unwrap();
+            [as_f32(&r[0]), as_f32(&r[1]), as_f32(&r[2])]
+        })
+        .collect()
 }
 
 fn flat(v: &Value) -> Vec<f32> {

@@ -27,7 +27,8 @@ fn writes_splits_and_manifest_and_resumes() {
     let cfg = GenerateConfig::from_file(&write_config(dir.path(), QUICK)).unwrap();
     assert_eq!(generate(&cfg, false).unwrap(), 5);
     let ds = dir.path().join("ds");
-    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ds.join("manifest.json")).unwrap()).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ds.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["dims"], 1);
     assert_eq!(manifest["dt"], 0.0025);
     let f = read_frames(&ds.join("train/sim_0001_00.msgpack.zst")).unwrap();

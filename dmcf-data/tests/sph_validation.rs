@@ -66,9 +66,13 @@ fn hydrostatic_column_holds_density_and_pressure() {
     }
     let n = pts.len() as f64;
     let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
-    let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum::<f64>();
+    let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum::<f64>();
     let slope_err = (slope / (rho0 * g) - 1.0).abs();
-    eprintln!("hydrostatic: dp/d(depth) = {slope:.1} Pa/m ({:+.2} % of ρ0·g); worst layer deviation {worst:.3} of ρ0·g·H", 100.0 * (slope / (rho0 * g) - 1.0));
+    eprintln!(
+        "hydrostatic: dp/d(depth) = {slope:.1} Pa/m ({:+.2} % of ρ0·g); worst layer deviation {worst:.3} of ρ0·g·H",
+        100.0 * (slope / (rho0 * g) - 1.0)
+    );
     assert!(slope_err <= 0.03, "pressure slope off by {slope_err}");
     assert!(worst <= 0.15, "a layer's pressure is off by {worst} of ρ0 g H");
 }
@@ -76,8 +80,18 @@ fn hydrostatic_column_holds_density_and_pressure() {
 /// Martin & Moyce (1952), square column (n² = 1, a = 2.25 in): surge-front position Z = z/a
 /// against T = t·√(2g/a), as tabulated in their paper and reproduced in many SPH validations
 /// (e.g. Koshizuka & Oka 1996).
-const MARTIN_MOYCE: [(f64, f64); 10] =
-    [(0.41, 1.11), (0.84, 1.22), (1.19, 1.44), (1.43, 1.67), (1.63, 1.89), (1.83, 2.11), (1.98, 2.33), (2.20, 2.56), (2.32, 2.78), (2.51, 3.00)];
+const MARTIN_MOYCE: [(f64, f64); 10] = [
+    (0.41, 1.11),
+    (0.84, 1.22),
+    (1.19, 1.44),
+    (1.43, 1.67),
+    (1.63, 1.89),
+    (1.83, 2.11),
+    (1.98, 2.33),
+    (2.20, 2.56),
+    (2.32, 2.78),
+    (2.51, 3.00),
+];
 
 #[test]
 fn dam_break_surge_front_follows_martin_and_moyce() {
@@ -104,7 +118,11 @@ fn dam_break_surge_front_follows_martin_and_moyce() {
         let front = s.x.iter().map(|p| p[0]).fold(f64::MIN, f64::max) + 0.5 * d;
         let z = front / a;
         let rel = (z - z_exp).abs() / z_exp;
-        eprintln!("dam break: T = {big_t:.2} (t = {:.4} s): Z = {z:.3}, experiment {z_exp:.2} ({:+.1} %)", s.time, 100.0 * (z - z_exp) / z_exp);
+        eprintln!(
+            "dam break: T = {big_t:.2} (t = {:.4} s): Z = {z:.3}, experiment {z_exp:.2} ({:+.1} %)",
+            s.time,
+            100.0 * (z - z_exp) / z_exp
+        );
         worst = worst.max(rel);
         if big_t >= 1.98 {
             late_worst = late_worst.max(rel);
@@ -125,8 +143,16 @@ fn free_fall_changes_momentum_by_the_external_force_only() {
         let active = cfg.active_axes();
         let x = lattice_block([0.0; 3], [0.16, 0.16, 0.16], d, active);
         // A swirling, compressing velocity field so that pressure and viscosity act.
-        let v: Vec<[f64; 3]> =
-            x.iter().map(|p| [-(p[1] - 0.08) * 2.0 + 0.3, (p[0] - 0.08) * 2.0 - (p[1] - 0.08), if dims == 3 { -(p[2] - 0.08) } else { 0.0 }]).collect();
+        let v: Vec<[f64; 3]> = x
+            .iter()
+            .map(|p| {
+                [
+                    -(p[1] - 0.08) * 2.0 + 0.3,
+                    (p[0] - 0.08) * 2.0 - (p[1] - 0.08),
+                    if dims == 3 { -(p[2] - 0.08) } else { 0.0 },
+                ]
+            })
+            .collect();
         let mut s = Solver::new(cfg, x, v, Vec::new()).unwrap();
         let p0 = s.momentum();
         let n = s.len();

@@ -46,7 +46,10 @@ pub struct CompareArgs {
 fn print_summary(s: &FileSummary) {
     println!("{}", s.file.display());
     println!("  frames {}, scenes {:?}", s.frames, s.scenes);
-    println!("  fluid particles {}..{}, boundary particles {}", s.fluid_particles[0], s.fluid_particles[1], s.boundary_particles);
+    println!(
+        "  fluid particles {}..{}, boundary particles {}",
+        s.fluid_particles[0], s.fluid_particles[1], s.boundary_particles
+    );
     println!("  fields {}", s.fields.join(", "));
     match s.dt_estimate {
         Some(dt) => println!("  dt (estimated from the frames) {dt:.6} s"),
@@ -107,19 +110,29 @@ pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
         gravity,
         emd_max_particles: args.emd_max_particles,
     };
-    let c = compare(&pred, &truth, &opt).map_err(|e| anyhow::anyhow!("{} vs {}: {e}", args.pred.display(), args.truth.display()))?;
+    let c = compare(&pred, &truth, &opt)
+        .map_err(|e| anyhow::anyhow!("{} vs {}: {e}", args.pred.display(), args.truth.display()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&c)?);
         return Ok(());
     }
     println!("{} frames compared (dt {dt} s, gravity {gravity:?})", c.frames.len());
-    println!("{:>6} {:>12} {:>12} {:>12} {:>10} {:>10} {:>12} {:>12}", "frame", "mean dist", "rmse", "emd", "v-JSD", "ρmax dev", "com err", "Δmomentum");
+    println!(
+        "{:>6} {:>12} {:>12} {:>12} {:>10} {:>10} {:>12} {:>12}",
+        "frame", "mean dist", "rmse", "emd", "v-JSD", "ρmax dev", "com err", "Δmomentum"
+    );
     let opt_fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4e}"));
     for f in c.frames.iter().chain(std::iter::once(&c.mean)) {
         let label = if f.frame == c.frames.len() { "mean".to_string() } else { f.frame.to_string() };
         println!(
             "{label:>6} {:>12.4e} {:>12.4e} {:>12} {:>10.4} {:>10.4} {:>12.4e} {:>12}",
-            f.mean_distance, f.rmse, opt_fmt(f.emd), f.velocity_jsd, f.max_density_deviation, f.centre_of_mass_error, opt_fmt(f.momentum_change)
+            f.mean_distance,
+            f.rmse,
+            opt_fmt(f.emd),
+            f.velocity_jsd,
+            f.max_density_deviation,
+            f.centre_of_mass_error,
+            opt_fmt(f.momentum_change)
         );
     }
     Ok(())
@@ -165,7 +178,11 @@ pub struct VtkArgs {
 
 pub fn vtk(args: &VtkArgs) -> Result<()> {
     let frames = read(&args.file)?;
-    let stem = args.file.file_name().map(|n| n.to_string_lossy().trim_end_matches(".msgpack.zst").to_string()).unwrap_or_else(|| "frame".into());
+    let stem = args
+        .file
+        .file_name()
+        .map(|n| n.to_string_lossy().trim_end_matches(".msgpack.zst").to_string())
+        .unwrap_or_else(|| "frame".into());
     let files = dmcf_data::vtk::write_vtp_series(&frames, &args.out, &stem, args.radius)?;
     println!("{} frames written to {}", files.len(), args.out.display());
     Ok(())

@@ -80,7 +80,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
 
     println!("dmcf demo: {} particles, spacing {spacing} m, R = {radius} m, {} edges", args.n, nl_all.num_edges());
     println!("  neighbour search {search_ms:.1} ms, taps {stencil_ms:.1} ms, CConv + ASCC forward {net_ms:.1} ms");
-    let show = |name: &str, r: [f64; 3]| println!("  {name:<28} |Σ Δx| / Σ |Δx| per axis: {:.2e} {:.2e} {:.2e}", r[0], r[1], r[2]);
+    let show = |name: &str, r: [f64; 3]| {
+        println!("  {name:<28} |Σ Δx| / Σ |Δx| per axis: {:.2e} {:.2e} {:.2e}", r[0], r[1], r[2])
+    };
     show("ASCC output layer:", momentum_ratio(&dx_ascc));
     show("plain CConv output (No Sym):", momentum_ratio(&dx_nosym));
     Ok(())

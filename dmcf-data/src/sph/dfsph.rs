@@ -185,7 +185,12 @@ pub struct Solver {
 
 impl Solver {
     /// A solver for fluid particles `x` with velocities `v` and static boundary particles.
-    pub fn new(config: SolverConfig, x: Vec<[f64; 3]>, v: Vec<[f64; 3]>, boundary: Vec<[f64; 3]>) -> Result<Self, SolverError> {
+    pub fn new(
+        config: SolverConfig,
+        x: Vec<[f64; 3]>,
+        v: Vec<[f64; 3]>,
+        boundary: Vec<[f64; 3]>,
+    ) -> Result<Self, SolverError> {
         if !(1..=3).contains(&config.dims) {
             return Err(SolverError::Config(format!("dims must be 1, 2 or 3, got {}", config.dims)));
         }
@@ -393,7 +398,11 @@ impl Solver {
                 .enumerate()
                 .map(|(i, d)| {
                     let nb = self.fluid_pairs[i].len() + self.boundary_pairs[i].len();
-                    if d > 0.0 && nb >= min_nb { d } else { 0.0 }
+                    if d > 0.0 && nb >= min_nb {
+                        d
+                    } else {
+                        0.0
+                    }
                 })
                 .collect();
             let avg = rate.iter().sum::<f64>() / n * dt / rho0;
@@ -418,8 +427,7 @@ impl Solver {
         let mut iterations = 0;
         for it in 0..=self.config.max_iterations {
             let rate = self.density_rate();
-            let excess: Vec<f64> =
-                self.density.iter().zip(&rate).map(|(r, d)| (r + dt * d - rho0).max(0.0)).collect();
+            let excess: Vec<f64> = self.density.iter().zip(&rate).map(|(r, d)| (r + dt * d - rho0).max(0.0)).collect();
             err_avg = excess.iter().sum::<f64>() / n / rho0;
             if err_avg <= self.config.max_density_error || it == self.config.max_iterations {
                 iterations = it;
@@ -487,7 +495,11 @@ impl Solver {
                     s += psi[p.j as usize] * dot([xi[0] - xb[0], xi[1] - xb[1], xi[2] - xb[2]], p.g);
                 }
                 let rho = self.density[i];
-                if rho > 0.0 { -s / (rho * dims) } else { 1.0 }
+                if rho > 0.0 {
+                    -s / (rho * dims)
+                } else {
+                    1.0
+                }
             })
             .collect()
     }
@@ -576,4 +588,3 @@ pub fn lattice_kernel_sum(kernel: &CubicSpline, d: f64, active: [bool; 3]) -> f6
     }
     s
 }
-

@@ -20,7 +20,13 @@ pub fn lattice_block(min: [f64; 3], max: [f64; 3], d: f64, active: [bool; 3]) ->
 /// Boundary particles of the closed box `[min, max]` (the fluid domain): `layers` layers of
 /// spacing `d` just outside every face of the active axes, with inward unit normals. In 1D the
 /// box is the segment `[min.y, max.y]` with particles below and above it.
-pub fn box_boundary(min: [f64; 3], max: [f64; 3], d: f64, layers: usize, active: [bool; 3]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+pub fn box_boundary(
+    min: [f64; 3],
+    max: [f64; 3],
+    d: f64,
+    layers: usize,
+    active: [bool; 3],
+) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
     let lo: Vec<f64> = (0..3).map(|a| if active[a] { min[a] - layers as f64 * d } else { 0.0 }).collect();
     let hi: Vec<f64> = (0..3).map(|a| if active[a] { max[a] + layers as f64 * d } else { 0.0 }).collect();
     let lattice = lattice_block([lo[0], lo[1], lo[2]], [hi[0], hi[1], hi[2]], d, active);
