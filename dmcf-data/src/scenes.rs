@@ -83,7 +83,7 @@ fn yes() -> bool {
     true
 }
 
-/// 2D obstacle scenes (WBC-SPH-like): fluid rectangles and random rectangular obstacles in a
+/// 2D obstacle scenes (WBC-SPH-like): fluid rectangles and random polygonal obstacles in a
 /// box, gravity direction and strength varied per scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -267,26 +267,26 @@ impl Family {
                 let active = solver.active_axes();
                 let s = c.box_size;
                 let (mut boundary, mut normals) = box_boundary([0.0; 3], [s, s, 0.0], c.spacing, 2, active);
-                // Obstacles: axis-aligned rectangles, sampled as solid lattice blocks whose
-                // normals point out of the nearest face.
-                let mut obstacles = Vec::new();
+                // Obstacles: random star-shaped polygons (3–7 vertices), sampled as solid lattice
+                // regions whose normals point out of the nearest edge.
+                let mut obstacles: Vec<Vec<[f64; 2]>> = Vec::new();
                 for _ in 0..rng.gen_range(0..=c.max_obstacles) {
-                    let w = rng.gen_range(0.1..0.3) * s;
-                    let h = rng.gen_range(0.03..0.1) * s;
-                    let x0 = rng.gen_range(0.0..s - w);
-                    let y0 = rng.gen_range(0.1 * s..0.6 * s);
-                    obstacles.push([x0, y0, x0 + w, y0 + h]);
-                    for p in lattice_block([x0, y0, 0.0], [x0 + w, y0 + h, 0.0], c.spacing, active) {
-                        let faces = [
-                            (p[0] - x0, [-1.0, 0.0]),
-                            (x0 + w - p[0], [1.0, 0.0]),
-                            (p[1] - y0, [0.0, -1.0]),
-                            (y0 + h - p[1], [0.0, 1.0]),
-                        ];
-                        let n = faces.iter().min_by(|a, b| a.0.partial_cmp(&b.0).unwrap()).unwrap().1;
-                        boundary.push(p);
-                        normals.push([n[0], n[1], 0.0]);
+                    let r = rng.gen_range(0.06..0.15) * s;
+                    let centre = [rng.gen_range(r..s - r), rng.gen_range(0.15 * s..0.5 * s)];
+                    let poly = random_polygon(&mut rng, centre, r);
+                    for p in lattice_block(
+                        [centre[0] - r, centre[1] - r, 0.0],
+                        [centre[0] + r, centre[1] + r, 0.0],
+                        c.spacing,
+                        active,
+                    ) {
+                        if inside_polygon([p[0], p[1]], &poly) {
+                            let (_, n) = nearest_edge([p[0], p[1]], &poly);
+                            boundary.push(p);
+                            normals.push([n[0], n[1], 0.0]);
+                        }
                     }
+                    obstacles.push(poly);
                 }
                 // Fluid: one or two rectangles in the upper part, off the obstacles.
                 let mut pos = Vec::new();
@@ -296,12 +296,9 @@ impl Family {
                     let x0 = rng.gen_range(0.0..s - w);
                     let y0 = rng.gen_range(0.55 * s..(s - h).max(0.56 * s));
                     for p in lattice_block([x0, y0, 0.0], [x0 + w, (y0 + h).min(s), 0.0], c.spacing, active) {
-                        let inside_obstacle = obstacles.iter().any(|o| {
-                            p[0] > o[0] - c.spacing
-                                && p[0] < o[2] + c.spacing
-                                && p[1] > o[1] - c.spacing
-                                && p[1] < o[3] + c.spacing
-                        });
+                        let inside_obstacle = obstacles
+                            .iter()
+                            .any(|o| inside_polygon([p[0], p[1]], o) || nearest_edge([p[0], p[1]], o).0 < c.spacing);
                         let taken = pos.iter().any(|q: &[f64; 3]| {
                             (q[0] - p[0]).abs() < 0.5 * c.spacing && (q[1] - p[1]).abs() < 0.5 * c.spacing
                         });
@@ -361,6 +358,81 @@ impl Family {
                 let n = pos.len();
                 SceneInit { solver, pos, vel: vec![[0.0; 3]; n], boundary, boundary_normals, frame_dt }
             }
+        }
+    }
+}
+
+/// A random star-shaped polygon around `centre` (vertices counter-clockwise, radii in
+/// `[0.6, 1] · r`).
+fn random_polygon(rng: &mut ChaCha8Rng, centre: [f64; 2], r: f64) -> Vec<[f64; 2]> {
+    let k = rng.gen_range(3..=7);
+    let phase = rng.gen_range(0.0..std::f64::consts::TAU);
+    (0..k)
+        .map(|i| {
+            let a = phase + (i as f64 + rng.gen_range(-0.3..0.3)) * std::f64::consts::TAU / k as f64;
+            let rr = rng.gen_range(0.6..1.0) * r;
+            [centre[0] + rr * a.cos(), centre[1] + rr * a.sin()]
+        })
+        .collect()
+}
+
+/// Even-odd point-in-polygon test.
+fn inside_polygon(p: [f64; 2], poly: &[[f64; 2]]) -> bool {
+    let mut inside = false;
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+        if (a[1] > p[1]) != (b[1] > p[1]) && p[0] < a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]) {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+/// Distance to the nearest edge and that edge's outward unit normal (counter-clockwise polygon).
+fn nearest_edge(p: [f64; 2], poly: &[[f64; 2]]) -> (f64, [f64; 2]) {
+    let mut best = (f64::INFINITY, [0.0, 1.0]);
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+        let e = [b[0] - a[0], b[1] - a[1]];
+        let len2 = (e[0] * e[0] + e[1] * e[1]).max(1e-18);
+        let t = (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / len2).clamp(0.0, 1.0);
+        let q = [a[0] + t * e[0] - p[0], a[1] + t * e[1] - p[1]];
+        let d = (q[0] * q[0] + q[1] * q[1]).sqrt();
+        if d < best.0 {
+            let len = len2.sqrt();
+            best = (d, [e[1] / len, -e[0] / len]);
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polygon_helpers() {
+        let square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        assert!(inside_polygon([0.5, 0.5], &square));
+        assert!(!inside_polygon([1.5, 0.5], &square));
+        let (d, n) = nearest_edge([0.5, 0.1], &square);
+        assert!((d - 0.1).abs() < 1e-12);
+        assert_eq!(n, [0.0, -1.0]);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let poly = random_polygon(&mut rng, [0.0, 0.0], 1.0);
+        assert!(inside_polygon([0.0, 0.0], &poly));
+    }
+
+    #[test]
+    fn scenes_are_deterministic_and_distinct() {
+        let fam = Family::Obstacles2d(toml::from_str("spacing = 0.01").unwrap());
+        let (a, b, c) = (fam.scene(0, 3), fam.scene(0, 3), fam.scene(0, 4));
+        assert_eq!(a.pos, b.pos);
+        assert_eq!(a.boundary, b.boundary);
+        assert_ne!(a.boundary, c.boundary);
+        // No fluid particle starts inside an obstacle or a wall.
+        for p in &a.pos {
+            assert!(p[0] > 0.0 && p[1] > 0.0 && p[0] < 0.5 && p[1] < 0.5);
         }
     }
 }
