@@ -288,7 +288,11 @@ impl DeviceStencil {
     pub fn prepare(&self, cin: usize, cout: usize) {
         match self.index_mode {
             IndexMode::Fused => {
-                self.operator(layout_for(cin, cout));
+                let op = self.operator(layout_for(cin, cout));
+                if self.device.is_autodiff() {
+                    // Gradients run through the adjoint.
+                    op.groups(true);
+                }
             }
             _ => {
                 self.tensors();

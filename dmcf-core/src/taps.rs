@@ -7,6 +7,8 @@
 //! maps `[M·K, C]` per-cell products to `[N, C]`. Each has a forward grouping (by query) and an
 //! adjoint grouping (by source, built by a counting sort).
 
+use std::sync::OnceLock;
+
 use rayon::prelude::*;
 
 use crate::stencil::Stencil;
@@ -84,17 +86,20 @@ impl Elem for f64 {
 }
 
 /// A tap operator and its adjoint.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct TapOperator {
     pub layout: TapLayout,
     /// Rows of the forward input.
     pub in_rows: usize,
+    num_sources: usize,
+    kernel_volume: usize,
     pub forward: TapGroups,
-    pub adjoint: TapGroups,
+    adjoint: OnceLock<TapGroups>,
 }
 
 impl TapOperator {
-    /// Builds both groupings of `stencil`'s taps in `layout`.
+    /// Builds the forward grouping of `stencil`'s taps in `layout` (the adjoint follows on first
+    /// use).
     pub fn new(stencil: &Stencil, layout: TapLayout) -> Self {
         let (n, m, k) = (stencil.num_queries, stencil.num_sources, stencil.kernel_volume);
         let t = stencil.num_taps();
@@ -120,48 +125,66 @@ impl TapOperator {
             weight: stencil.weight.clone(),
         };
 
-        // Adjoint: counting sort of the taps by source.
-        let mut adj_offsets = vec![0usize; m + 1];
-        for &j in &stencil.source {
-            adj_offsets[j as usize + 1] += 1;
-        }
-        for j in 0..m {
-            adj_offsets[j + 1] += adj_offsets[j];
-        }
-        let mut next = adj_offsets.clone();
-        let mut order = vec![0u32; t];
-        for (tap, &j) in stencil.source.iter().enumerate() {
-            order[next[j as usize]] = tap as u32;
-            next[j as usize] += 1;
-        }
-        let weight = order.par_iter().map(|&tap| stencil.weight[tap as usize]).collect();
-        let (adj_rows, local_row, in_row) = match layout {
-            TapLayout::Im2col => (
-                1,
-                vec![0; t],
-                order
-                    .par_iter()
-                    .map(|&tap| stencil.query[tap as usize] * k as u32 + stencil.cell[tap as usize])
-                    .collect(),
-            ),
-            TapLayout::Transposed => (
-                k,
-                order.par_iter().map(|&tap| stencil.cell[tap as usize]).collect(),
-                order.par_iter().map(|&tap| stencil.query[tap as usize]).collect(),
-            ),
-        };
-        let adjoint = TapGroups { rows_per_group: adj_rows, offsets: adj_offsets, local_row, in_row, weight };
         let in_rows = match layout {
             TapLayout::Im2col => m,
             TapLayout::Transposed => m * k,
         };
-        TapOperator { layout, in_rows, forward, adjoint }
+        TapOperator { layout, in_rows, num_sources: m, kernel_volume: k, forward, adjoint: OnceLock::new() }
+    }
+
+    /// The adjoint grouping, derived from the forward one by a counting sort of the taps by
+    /// source. Built on first use: inference never needs it.
+    fn build_adjoint(&self) -> TapGroups {
+        let (m, k) = (self.num_sources, self.kernel_volume as u32);
+        let f = &self.forward;
+        let t = f.weight.len();
+        // Per tap: query (from the forward offsets), source and cell.
+        let mut query = vec![0u32; t];
+        for i in 0..f.num_groups() {
+            query[f.offsets[i]..f.offsets[i + 1]].fill(i as u32);
+        }
+        let source_of = |tap: usize| match self.layout {
+            TapLayout::Im2col => f.in_row[tap],
+            TapLayout::Transposed => f.in_row[tap] / k,
+        };
+        let cell_of = |tap: usize| match self.layout {
+            TapLayout::Im2col => f.local_row[tap],
+            TapLayout::Transposed => f.in_row[tap] % k,
+        };
+        let mut offsets = vec![0usize; m + 1];
+        for tap in 0..t {
+            offsets[source_of(tap) as usize + 1] += 1;
+        }
+        for j in 0..m {
+            offsets[j + 1] += offsets[j];
+        }
+        let mut next = offsets.clone();
+        let mut order = vec![0u32; t];
+        for tap in 0..t {
+            let j = source_of(tap) as usize;
+            order[next[j]] = tap as u32;
+            next[j] += 1;
+        }
+        let weight = order.par_iter().map(|&tap| f.weight[tap as usize]).collect();
+        let (rows_per_group, local_row, in_row) = match self.layout {
+            TapLayout::Im2col => (
+                1,
+                vec![0; t],
+                order.par_iter().map(|&tap| query[tap as usize] * k + cell_of(tap as usize)).collect(),
+            ),
+            TapLayout::Transposed => (
+                k as usize,
+                order.par_iter().map(|&tap| cell_of(tap as usize)).collect(),
+                order.par_iter().map(|&tap| query[tap as usize]).collect(),
+            ),
+        };
+        TapGroups { rows_per_group, offsets, local_row, in_row, weight }
     }
 
     /// The grouping of one direction.
     pub fn groups(&self, adjoint: bool) -> &TapGroups {
         if adjoint {
-            &self.adjoint
+            self.adjoint.get_or_init(|| self.build_adjoint())
         } else {
             &self.forward
         }
@@ -212,7 +235,7 @@ mod tests {
             let err = ax.iter().zip(&direct).fold(0.0f64, |e, (a, b)| e.max((a - b).abs()));
             assert!(err < 1e-12, "{layout:?}: {err}");
             let y: Vec<f64> = (0..ax.len()).map(|_| r.gen_range(-1.0..1.0)).collect();
-            let aty = op.adjoint.apply(&y, c);
+            let aty = op.groups(true).apply(&y, c);
             assert_eq!(aty.len(), x.len());
             let lhs: f64 = ax.iter().zip(&y).map(|(a, b)| a * b).sum();
             let rhs: f64 = x.iter().zip(&aty).map(|(a, b)| a * b).sum();

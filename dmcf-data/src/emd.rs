@@ -148,6 +148,9 @@ pub fn linear_assignment(n: usize, c: impl Fn(usize, usize) -> f64) -> Assignmen
                 last = low;
                 min = d[collist[up]];
                 up += 1;
+                // The scan starts at the `up` of loop entry while `up` moves inside (as in the
+                // original algorithm): the range is fixed on purpose.
+                #[allow(clippy::mut_range_bound)]
                 for k in up..n {
                     let j = collist[k];
                     let h = d[j];
