@@ -167,11 +167,9 @@ impl TapOperator {
         }
         let weight = order.par_iter().map(|&tap| f.weight[tap as usize]).collect();
         let (rows_per_group, local_row, in_row) = match self.layout {
-            TapLayout::Im2col => (
-                1,
-                vec![0; t],
-                order.par_iter().map(|&tap| query[tap as usize] * k + cell_of(tap as usize)).collect(),
-            ),
+            TapLayout::Im2col => {
+                (1, vec![0; t], order.par_iter().map(|&tap| query[tap as usize] * k + cell_of(tap as usize)).collect())
+            }
             TapLayout::Transposed => (
                 k as usize,
                 order.par_iter().map(|&tap| cell_of(tap as usize)).collect(),
