@@ -77,7 +77,7 @@ fn run(c: &Case) -> f64 {
         // The full kernel we build equals the one the reference built from the same half.
         let full: Vec<f32> = layer.kernel().into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
         assert_eq!(full, c.fx.f32("kernel").1, "case {}: antisymmetric kernel construction", c.name);
-        let st = DeviceStencil::new(&cfg.stencil(&nl), &device, DType::F32);
+        let st = DeviceStencil::new(cfg.stencil(&nl), &device, DType::F32);
         layer.forward(feats, &st)
     } else {
         let cfg = CConvConfig {
@@ -96,7 +96,7 @@ fn run(c: &Case) -> f64 {
         };
         let bias = cfg.bias.then(|| tensor::<1>(&c.fx, "bias", &device));
         let layer = CConv::from_tensors(cfg.clone(), tensor(&c.fx, "kernel", &device), bias).unwrap();
-        let st = DeviceStencil::new(&cfg.stencil(&nl), &device, DType::F32);
+        let st = DeviceStencil::new(cfg.stencil(&nl), &device, DType::F32);
         layer.forward(feats, &st)
     };
     let got: Vec<f32> = result.into_data().convert::<f32>().try_into_vec::<f32>().unwrap();

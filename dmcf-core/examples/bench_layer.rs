@@ -98,10 +98,8 @@ fn main() {
         let (t_taps, s) = time(|| if ascc { ascc_cfg.stencil(&nl) } else { cconv_cfg.stencil(&nl) });
         let (t_prep, (st, st_ad)) = time(|| {
             let shared = std::sync::Arc::new(s);
-            let (a, b) = (
-                DeviceStencil::from_shared(shared.clone(), &dev, DType::F32),
-                DeviceStencil::from_shared(shared, &ad, DType::F32),
-            );
+            let (a, b) =
+                (DeviceStencil::new(shared.clone(), &dev, DType::F32), DeviceStencil::new(shared, &ad, DType::F32));
             let (cin, cout) = if ascc { (32, 3) } else { (8, 32) };
             a.prepare(cin, cout);
             b.prepare(cin, cout);

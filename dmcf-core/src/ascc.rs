@@ -210,7 +210,7 @@ mod tests {
         let layer = Ascc::from_half_kernel(cfg.clone(), from_values(half, cfg.half_kernel_shape(), device, DType::F32))
             .unwrap();
         let nl = fixed_radius_search(pts, pts, cfg.radius, true).unwrap();
-        let st = DeviceStencil::new(&cfg.stencil(&nl), device, DType::F32);
+        let st = DeviceStencil::new(cfg.stencil(&nl), device, DType::F32);
         let f = normal_tensor(&mut rng, vec![pts.len(), cfg.in_channels], device, DType::F32);
         values(layer.forward(f, &st))
     }
@@ -310,7 +310,7 @@ mod tests {
                     };
                     let inputs = vec![gen(&mut rng, n * cin), gen(&mut rng, hs.iter().product())];
                     let forward = |dev: &Device, t: Vec<Tensor<1>>| {
-                        let s = DeviceStencil::new(&st, dev, DType::F64).with_index_mode(mode);
+                        let s = DeviceStencil::new(st.clone(), dev, DType::F64).with_index_mode(mode);
                         let [f, h]: [Tensor<1>; 2] = t.try_into().unwrap();
                         ascc(f.reshape([n, cin]), antisymmetric_kernel(h.reshape(hs), cfg.sym_axis), &s)
                     };
@@ -349,7 +349,7 @@ mod tests {
             let layer = cfg.init(&device);
             let eval = |p: &[Point], f: Tensor<2>| {
                 let nl = fixed_radius_search(p, p, r, true).unwrap();
-                values(layer.forward(f, &DeviceStencil::new(&cfg.stencil(&nl), &device, DType::F32)))
+                values(layer.forward(f, &DeviceStencil::new(cfg.stencil(&nl), &device, DType::F32)))
             };
             let out = eval(&pts, feats);
             let pts_p: Vec<Point> = perm.iter().map(|&i| pts[i]).collect();

@@ -236,7 +236,7 @@ mod tests {
                         };
                         let inputs = vec![gen(&mut rng, 60 * cin), gen(&mut rng, kv * cin * cout), gen(&mut rng, cout)];
                         let forward = |dev: &Device, t: Vec<Tensor<1>>| {
-                            let s = DeviceStencil::new(&st, dev, DType::F64).with_index_mode(mode);
+                            let s = DeviceStencil::new(st.clone(), dev, DType::F64).with_index_mode(mode);
                             let [f, k, b]: [Tensor<1>; 3] = t.try_into().unwrap();
                             cconv(f.reshape([60, cin]), k.reshape([kz, ky, kx, cin, cout]), Some(b), &s, normalize)
                         };
@@ -255,7 +255,7 @@ mod tests {
     fn run(layer: &CConv, data: &[Point], queries: &[Point], feats: Vec<f64>, device: &Device) -> Vec<f64> {
         let cin = layer.config.in_channels;
         let nl = fixed_radius_search(data, queries, layer.config.radius, false).unwrap();
-        let st = DeviceStencil::new(&layer.config.stencil(&nl), device, DType::F32);
+        let st = DeviceStencil::new(layer.config.stencil(&nl), device, DType::F32);
         let f = from_values(feats, [data.len(), cin], device, DType::F32);
         values(layer.forward(f, &st))
     }

@@ -55,7 +55,7 @@ impl TapsBackend for NdArray {
         assert_eq!(shape.len(), 2, "taps_apply takes a rank-2 tensor");
         let (rows, c) = (shape[0], shape[1]);
         let groups = op.groups(adjoint);
-        let want_rows = if adjoint { groups_in_rows(&op, true) } else { op.in_rows };
+        let want_rows = groups_in_rows(&op, adjoint);
         assert_eq!(rows, want_rows, "taps_apply: input has {rows} rows, the operator expects {want_rows}");
         let out = match data.dtype() {
             DType::F64 => {

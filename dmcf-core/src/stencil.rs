@@ -223,14 +223,9 @@ fn float_tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device,
 
 impl DeviceStencil {
     /// Prepares `stencil` for `device` with float tensors of `dtype` (F32, or F64 for checks).
-    /// Copies the taps; [`DeviceStencil::from_shared`] shares them (and their fused operators)
-    /// between devices.
-    pub fn new(stencil: &Stencil, device: &Device, dtype: DType) -> Self {
-        Self::from_shared(Arc::new(stencil.clone()), device, dtype)
-    }
-
-    /// Like [`DeviceStencil::new`], sharing the host taps.
-    pub fn from_shared(stencil: Arc<Stencil>, device: &Device, dtype: DType) -> Self {
+    /// Pass an `Arc<Stencil>` to share the taps (and their fused operators) between devices.
+    pub fn new(stencil: impl Into<Arc<Stencil>>, device: &Device, dtype: DType) -> Self {
+        let stencil: Arc<Stencil> = stencil.into();
         let inv: Vec<f32> = stencil.importance_sum.iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
         DeviceStencil {
             num_queries: stencil.num_queries,

@@ -213,7 +213,7 @@ mod tests {
             offset: [0.0; 3],
         };
         let st = Stencil::new(&nl, &geom, Window::Poly6);
-        let (n, m, k, c) = (150usize, 200usize, 64usize, 3usize);
+        let (k, c) = (64usize, 3usize);
         for layout in [TapLayout::Im2col, TapLayout::Transposed] {
             let op = TapOperator::new(&st, layout);
             let x: Vec<f64> = (0..op.in_rows * c).map(|_| r.gen_range(-1.0..1.0)).collect();
@@ -238,7 +238,6 @@ mod tests {
             let lhs: f64 = ax.iter().zip(&y).map(|(a, b)| a * b).sum();
             let rhs: f64 = x.iter().zip(&aty).map(|(a, b)| a * b).sum();
             assert!((lhs - rhs).abs() < 1e-10 * lhs.abs().max(1.0), "{layout:?}: {lhs} vs {rhs}");
-            let _ = (n, m);
         }
     }
 }

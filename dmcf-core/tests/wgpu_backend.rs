@@ -46,7 +46,7 @@ fn run(dev: &Device, ascc: bool, pts: &[Point], kernel: &[f32]) -> (Vec<f32>, Ve
     let nl = fixed_radius_search(pts, pts, r, ascc).unwrap();
     if ascc {
         let cfg = AsccConfig::new(8, 3, r);
-        let st = DeviceStencil::new(&cfg.stencil(&nl), &ad, DType::F32);
+        let st = DeviceStencil::new(cfg.stencil(&nl), &ad, DType::F32);
         assert_eq!(st.index_mode, IndexMode::for_device(dev));
         let half =
             Tensor::<5>::from_data(TensorData::new(kernel.to_vec(), cfg.half_kernel_shape()), &ad).require_grad();
@@ -57,7 +57,7 @@ fn run(dev: &Device, ascc: bool, pts: &[Point], kernel: &[f32]) -> (Vec<f32>, Ve
         (host_f32(out), host_f32(f.grad(&g).unwrap()), host_f32(half.grad(&g).unwrap()))
     } else {
         let cfg = CConvConfig::new(4, 16, r);
-        let st = DeviceStencil::new(&cfg.stencil(&nl), &ad, DType::F32);
+        let st = DeviceStencil::new(cfg.stencil(&nl), &ad, DType::F32);
         let k = Tensor::<5>::from_data(TensorData::new(kernel.to_vec(), [4, 4, 4, 4, 16]), &ad).require_grad();
         let layer = CConv::from_tensors(cfg, k.clone(), Some(Tensor::zeros([16], &ad))).unwrap();
         let f = features(n, 4, &ad).require_grad();

@@ -175,7 +175,81 @@ pub enum Family {
     Block3d(Block3d),
 }
 
+/// A scene parameter out of range, as `section.key` and why.
+fn bad(section: &str, key: &str, why: impl std::fmt::Display) -> String {
+    format!("[{section}] {key}: {why}")
+}
+
+fn positive(section: &str, key: &str, v: f64) -> Result<(), String> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(section, key, format!("must be positive, got {v}")))
+    }
+}
+
+fn ordered(section: &str, lo_key: &str, lo: f64, hi_key: &str, hi: f64) -> Result<(), String> {
+    if lo <= hi {
+        Ok(())
+    } else {
+        Err(bad(section, lo_key, format!("{lo} exceeds {hi_key} = {hi}")))
+    }
+}
+
 impl Family {
+    /// Checks the parameters; the error names the section and key.
+    pub fn validate(&self) -> Result<(), String> {
+        match self {
+            Family::Column1d(c) => {
+                positive("column1d", "spacing", c.spacing)?;
+                ordered("column1d", "min_particles", c.min_particles as f64, "max_particles", c.max_particles as f64)?;
+                if c.counts.as_ref().is_some_and(|v| v.is_empty()) {
+                    return Err(bad("column1d", "counts", "must not be empty"));
+                }
+                Ok(())
+            }
+            Family::Droplets2d(c) => {
+                positive("droplets2d", "spacing", c.spacing)?;
+                positive("droplets2d", "min_radius", c.min_radius)?;
+                ordered("droplets2d", "min_radius", c.min_radius, "max_radius", c.max_radius)?;
+                if !(c.speed >= 0.0 && c.speed.is_finite()) {
+                    return Err(bad("droplets2d", "speed", format!("must be ≥ 0, got {}", c.speed)));
+                }
+                Ok(())
+            }
+            Family::Obstacles2d(c) => {
+                positive("obstacles2d", "spacing", c.spacing)?;
+                positive("obstacles2d", "box_size", c.box_size)?;
+                positive("obstacles2d", "min_gravity", c.min_gravity)?;
+                ordered("obstacles2d", "min_gravity", c.min_gravity, "max_gravity", c.max_gravity)?;
+                if !(0.0..=180.0).contains(&c.max_gravity_angle) {
+                    return Err(bad("obstacles2d", "max_gravity_angle", "must be within 0..=180 degrees"));
+                }
+                Ok(())
+            }
+            Family::Liquid3d(c) => {
+                positive("liquid3d", "particle_radius", c.particle_radius)?;
+                for (a, &b) in c.box_size.iter().enumerate() {
+                    positive("liquid3d", &format!("box_size[{a}]"), b)?;
+                }
+                if !(c.max_speed >= 0.0 && c.max_speed.is_finite()) {
+                    return Err(bad("liquid3d", "max_speed", format!("must be ≥ 0, got {}", c.max_speed)));
+                }
+                Ok(())
+            }
+            Family::Block3d(c) => {
+                positive("block3d", "particle_radius", c.particle_radius)?;
+                if c.particles == 0 {
+                    return Err(bad("block3d", "particles", "must be at least 1"));
+                }
+                if !(c.drop_height >= 0.0 && c.drop_height.is_finite()) {
+                    return Err(bad("block3d", "drop_height", format!("must be ≥ 0, got {}", c.drop_height)));
+                }
+                Ok(())
+            }
+        }
+    }
+
     /// Spatial dimension of the family's scenes.
     pub fn dims(&self) -> usize {
         match self {

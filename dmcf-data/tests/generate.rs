@@ -61,6 +61,17 @@ fn config_errors_name_key_and_file() {
     let none = "[dataset]\nout = \"x\"\nframes = 2\nsplits = { test = 1 }\n";
     let msg = GenerateConfig::from_file(&write_config(dir.path(), none)).unwrap_err().to_string();
     assert!(msg.contains("exactly one scene family"), "{msg}");
+    // Values out of range are errors naming section and key, not panics in the generator.
+    for (section, bad, key) in [
+        ("[droplets2d]\nmin_radius = 0.1\nmax_radius = 0.05\n", "droplets2d", "min_radius"),
+        ("[liquid3d]\nbox_size = [1.0, 0.0, 1.0]\n", "liquid3d", "box_size[1]"),
+        ("[column1d]\nspacing = -0.005\n", "column1d", "spacing"),
+        ("[block3d]\nparticles = 0\n", "block3d", "particles"),
+    ] {
+        let text = format!("[dataset]\nout = \"x\"\nframes = 2\nsplits = {{ test = 1 }}\n{section}");
+        let msg = GenerateConfig::from_file(&write_config(dir.path(), &text)).unwrap_err().to_string();
+        assert!(msg.contains("gen.toml") && msg.contains(&format!("[{bad}] {key}")), "{msg}");
+    }
 }
 
 /// Every family's quick scene builds and runs a few frames without error.

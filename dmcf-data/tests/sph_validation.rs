@@ -169,3 +169,10 @@ fn free_fall_changes_momentum_by_the_external_force_only() {
         eprintln!("{dims}D free fall: {} steps, momentum error ≤ 1e-10 of M·g·t", s.steps);
     }
 }
+
+#[test]
+fn non_finite_input_is_an_error() {
+    let cfg = SolverConfig::new(2, 0.01);
+    let e = Solver::new(cfg, vec![[0.0; 3]], vec![[f64::NAN, 0.0, 0.0]], Vec::new()).unwrap_err();
+    assert!(e.to_string().contains("fluid velocity 0"), "{e}");
+}

@@ -64,9 +64,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     // No bias: a bias alone would already break Σ Δx = 0; the point is the pairwise terms.
     nosym_cfg.bias = false;
     let t0 = Instant::now();
-    let st_hidden = DeviceStencil::new(&hidden.stencil(&nl_all), &dev, DType::F32);
-    let st_ascc = DeviceStencil::new(&ascc_cfg.stencil(&nl_others), &dev, DType::F32);
-    let st_nosym = DeviceStencil::new(&nosym_cfg.stencil(&nl_others), &dev, DType::F32);
+    let st_hidden = DeviceStencil::new(hidden.stencil(&nl_all), &dev, DType::F32);
+    let st_ascc = DeviceStencil::new(ascc_cfg.stencil(&nl_others), &dev, DType::F32);
+    let st_nosym = DeviceStencil::new(nosym_cfg.stencil(&nl_others), &dev, DType::F32);
     let stencil_ms = t0.elapsed().as_secs_f64() * 1e3;
 
     let vel: Vec<f32> = (0..args.n * 4).map(|k| if k % 4 == 0 { 1.0 } else { rng.gen_range(-1.0..1.0) }).collect();

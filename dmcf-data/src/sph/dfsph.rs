@@ -200,8 +200,10 @@ impl Solver {
         if x.len() != v.len() {
             return Err(SolverError::Config(format!("{} positions but {} velocities", x.len(), v.len())));
         }
-        if let Some(i) = x.iter().chain(&v).chain(&boundary).position(|p| !p.iter().all(|c| c.is_finite())) {
-            return Err(SolverError::NonFinite { step: 0, time: 0.0, particle: i % x.len().max(1) });
+        for (set, pts) in [("fluid position", &x), ("fluid velocity", &v), ("boundary position", &boundary)] {
+            if let Some(i) = pts.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+                return Err(SolverError::Config(format!("{set} {i} is not finite: {:?}", pts[i])));
+            }
         }
         let h = 2.0 * config.spacing;
         let kernel = CubicSpline::new(h, config.dims);
