@@ -1,0 +1,292 @@
+//! [`NetworkConfig`]: every setting of the networks, with the reference configurations of
+//! method.md §5 as presets (TOML files in `presets/`, compiled in).
+//!
+//! A user's `[model]` table names a `preset` and overrides any of its keys; the merged table
+//! is deserialized with unknown keys rejected, so a misspelt key is an error naming it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::filter::{CoordinateMapping, Interpolation, Window};
+use crate::integrator::Integrator;
+
+/// Which network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// The hierarchical network with the antisymmetric output layer (the paper's method).
+    Ascc,
+    /// The same network with a plain CConv output layer (the paper's "No Sym" / HRNet).
+    Nosym,
+    /// DeepLagrangianFluids' CConv network (single level).
+    Cconv,
+}
+
+/// Features of boundary particles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundaryFeatures {
+    /// `[1, n]` (DMCF).
+    #[default]
+    OnesNormals,
+    /// `n` only (DLF).
+    Normals,
+}
+
+/// The reference configurations (method.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    Liquid3d,
+    Obstacles2d,
+    Column1d,
+    Dlf,
+}
+
+impl Preset {
+    /// The preset's TOML table.
+    pub fn table(self) -> toml::Table {
+        let text = match self {
+            Preset::Liquid3d => include_str!("presets/liquid3d.toml"),
+            Preset::Obstacles2d => include_str!("presets/obstacles2d.toml"),
+            Preset::Column1d => include_str!("presets/column1d.toml"),
+            Preset::Dlf => include_str!("presets/dlf.toml"),
+        };
+        text.parse().expect("compiled-in presets are valid TOML")
+    }
+
+    pub fn from_name(name: &str) -> Option<Preset> {
+        toml::Value::String(name.into()).try_into().ok()
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+fn hysteresis() -> f32 {
+    0.1
+}
+fn peak() -> Window {
+    Window::Peak
+}
+fn out_kernel() -> [usize; 3] {
+    [6, 6, 6]
+}
+
+/// All settings of a network (lengths metres, times seconds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    /// `ascc`, `nosym` or `cconv` (DLF).
+    pub variant: Variant,
+    /// Spatial dimension 1, 2 or 3 (1D lives on y, 2D on x, y).
+    pub dims: usize,
+    /// Kernel of the hidden CConvs `[Kz, Ky, Kx]`.
+    pub kernel_size: [usize; 3],
+    /// Kernel of the output layer (ASCC, or the No-Sym CConv).
+    #[serde(default = "out_kernel")]
+    pub output_kernel_size: [usize; 3],
+    /// Search radius per level (`radii[0]` = r0, also the ASCC's and the loss's radius).
+    pub radii: Vec<f32>,
+    /// Voxel stride per level (`strides[0]` = 1: the full point set).
+    pub strides: Vec<usize>,
+    /// Base voxel size per axis (0 = axis collapsed); level s uses `voxel_size · strides[s]`.
+    #[serde(default)]
+    pub voxel_size: [f32; 3],
+    /// Channels: `[[C0], layer 1 per level, …, last hierarchical layer (level 0 only)]`;
+    /// for `cconv`, `[[C0], hidden…, [3]]` (single level).
+    pub channels: Vec<Vec<usize>>,
+    /// Voxel hysteresis in cells.
+    #[serde(default = "hysteresis")]
+    pub hysteresis: f32,
+    /// Voxel lattice relative to the centroid.
+    #[serde(default = "yes")]
+    pub centralize: bool,
+    /// Keep boundary particles within the fluid bbox ± this margin (default `2 · radii.last()`).
+    #[serde(default)]
+    pub boundary_margin: Option<f32>,
+    /// Drop boundary particles outside the fluid bbox ± margin (DMCF); DLF uses all.
+    #[serde(default = "yes")]
+    pub boundary_filter: bool,
+    /// Per-axis output scale: `Δx = out_scale ⊙ out`.
+    pub out_scale: [f32; 3],
+    /// Rotate inputs so gravity points to −y, outputs back (scenes with varying gravity).
+    #[serde(default)]
+    pub rotation_normalisation: bool,
+    /// Add the gravity vector to the fluid features.
+    #[serde(default)]
+    pub use_acc: bool,
+    /// Position update around the network.
+    #[serde(default)]
+    pub integrator: Integrator,
+    /// Time step, seconds.
+    pub dt: f32,
+    /// Gravity when a scene gives none, m/s².
+    pub gravity: [f32; 3],
+    #[serde(default)]
+    pub coordinate_mapping: CoordinateMapping,
+    #[serde(default)]
+    pub interpolation: Interpolation,
+    /// Window of the hidden CConvs.
+    #[serde(default)]
+    pub window: Window,
+    /// Window of the output layer.
+    #[serde(default = "peak")]
+    pub output_window: Window,
+    /// Whether the hidden CConvs drop the query point (DLF: yes; DMCF: no).
+    #[serde(default)]
+    pub fluid_ignore_query_point: bool,
+    #[serde(default)]
+    pub boundary_features: BoundaryFeatures,
+}
+
+/// A config problem, naming the key.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+#[error("model.{key}: {message}")]
+pub struct NetworkConfigError {
+    pub key: String,
+    pub message: String,
+}
+
+fn err(key: &str, message: impl Into<String>) -> NetworkConfigError {
+    NetworkConfigError { key: key.into(), message: message.into() }
+}
+
+impl NetworkConfig {
+    /// A preset as is.
+    pub fn preset(preset: Preset) -> Self {
+        Self::from_table(preset.table()).expect("compiled-in presets are valid")
+    }
+
+    /// From a `[model]` table: `preset = "…"` (optional) supplies the defaults, every other key
+    /// overrides it. Unknown keys are an error naming the key.
+    pub fn from_table(table: toml::Table) -> Result<Self, NetworkConfigError> {
+        let mut table = table;
+        let mut merged = match table.remove("preset") {
+            Some(toml::Value::String(name)) => Preset::from_name(&name)
+                .ok_or_else(|| {
+                    err("preset", format!("unknown preset '{name}' (liquid3d, obstacles2d, column1d, dlf)"))
+                })?
+                .table(),
+            Some(other) => return Err(err("preset", format!("must be a string, got {other}"))),
+            None => toml::Table::new(),
+        };
+        for (k, v) in table {
+            merged.insert(k, v);
+        }
+        let cfg: NetworkConfig = toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| {
+            let msg = e.message().to_string();
+            let key = msg.split('`').nth(1).unwrap_or("?").to_string();
+            err(&key, msg)
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks consistency; the error names the key.
+    pub fn validate(&self) -> Result<(), NetworkConfigError> {
+        if !(1..=3).contains(&self.dims) {
+            return Err(err("dims", format!("must be 1, 2 or 3, got {}", self.dims)));
+        }
+        let levels = self.radii.len();
+        if levels == 0 {
+            return Err(err("radii", "needs at least one radius"));
+        }
+        if self.radii.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
+            return Err(err("radii", format!("must be positive, got {:?}", self.radii)));
+        }
+        if self.strides.len() != levels || self.strides.first() != Some(&1) || self.strides.contains(&0) {
+            return Err(err(
+                "strides",
+                format!("needs one stride per radius, starting with 1, got {:?}", self.strides),
+            ));
+        }
+        if self.channels.len() < 2 || self.channels[0].len() != 1 {
+            return Err(err("channels", "needs [[C0], …] with at least one more layer"));
+        }
+        if self.channels.iter().any(|l| l.is_empty() || l.len() > levels || l.contains(&0)) {
+            return Err(err("channels", format!("each layer lists 1..={levels} positive widths (one per level)")));
+        }
+        if self.channels.last().map(|l| l.len()) != Some(1) {
+            return Err(err("channels", "the last layer must have level 0 only"));
+        }
+        if self.variant == Variant::Cconv && self.channels.iter().any(|l| l.len() != 1) {
+            return Err(err("channels", "the cconv (DLF) variant has one level per layer"));
+        }
+        if self.variant == Variant::Cconv && self.channels.last() != Some(&vec![3]) {
+            return Err(err("channels", "the cconv (DLF) variant ends with [3]"));
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(err("dt", format!("must be positive, got {}", self.dt)));
+        }
+        if self.variant != Variant::Cconv && self.output_kernel_size[1] % 2 != 0 {
+            return Err(err("output_kernel_size", "must be even along y (the ASCC's sym axis)"));
+        }
+        if self.voxel_size.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(err("voxel_size", "must be ≥ 0"));
+        }
+        if levels > 1 && self.voxel_size.iter().all(|v| *v < crate::voxel::MIN_VOXEL) {
+            return Err(err("voxel_size", "coarse levels need a positive voxel size on some axis"));
+        }
+        Ok(())
+    }
+
+    /// The axes the problem uses: 1D y, 2D x and y, 3D all.
+    pub fn active_axes(&self) -> &'static [usize] {
+        active_axes(self.dims)
+    }
+
+    /// Boundary margin around the fluid bbox.
+    pub fn margin(&self) -> f32 {
+        self.boundary_margin.unwrap_or(2.0 * self.radii.last().copied().unwrap_or(0.0))
+    }
+
+    /// Channels of the fluid features `[1, v (3)] (+ g (3))`.
+    pub fn fluid_in_channels(&self) -> usize {
+        4 + if self.use_acc { 3 } else { 0 }
+    }
+
+    /// Channels of the boundary features.
+    pub fn boundary_in_channels(&self) -> usize {
+        match self.boundary_features {
+            BoundaryFeatures::OnesNormals => 4,
+            BoundaryFeatures::Normals => 3,
+        }
+    }
+}
+
+/// The coordinates a `dims`-dimensional problem uses.
+pub fn active_axes(dims: usize) -> &'static [usize] {
+    match dims {
+        1 => &[1],
+        2 => &[0, 1],
+        _ => &[0, 1, 2],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_parse_and_validate() {
+        for p in [Preset::Liquid3d, Preset::Obstacles2d, Preset::Column1d, Preset::Dlf] {
+            NetworkConfig::preset(p).validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn overrides_and_unknown_keys() {
+        let t: toml::Table = "preset = 'liquid3d'\nvariant = 'nosym'\ndt = 0.01".parse().unwrap();
+        let c = NetworkConfig::from_table(t).unwrap();
+        assert_eq!(c.variant, Variant::Nosym);
+        assert_eq!(c.dt, 0.01);
+        assert_eq!(c.radii, vec![0.1, 0.2, 0.4]);
+        let t: toml::Table = "preset = 'liquid3d'\nradius = 0.1".parse().unwrap();
+        let e = NetworkConfig::from_table(t).unwrap_err();
+        assert_eq!(e.key, "radius", "{e}");
+        let t: toml::Table = "preset = 'liquid3d'\nstrides = [1, 2]".parse().unwrap();
+        assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "strides");
+        let t: toml::Table = "preset = 'liquid4d'".parse().unwrap();
+        assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "preset");
+    }
+}

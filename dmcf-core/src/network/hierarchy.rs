@@ -1,0 +1,289 @@
+//! The hierarchical network of DMCF (method.md §5; `models/hrnet.py`, `models/sym_net.py`):
+//! the `ascc` variant (antisymmetric output layer) and `nosym` (plain CConv output layer).
+//!
+//! Level 0 is every point (fluid, then kept boundary particles); coarse levels are voxel
+//! resamplings of level 0 with strides 2, 4, 8. Input stage on level 0:
+//! `CConv(fluid → all) ‖ CConv(boundary → all) ‖ Dense` (3·C0 channels). Each further layer,
+//! for output level s: `f_s' = Σ_l CConv(relu(f_l); P_l → P_s, r[max(l, s)])`, plus
+//! `Dense(relu(f_s)) (+ f_s where widths match)` for l = s. The last layer has level 0 only;
+//! the output layer maps `relu(f_0)` to one channel per active axis on level 0, and only the
+//! fluid rows are used.
+
+use burn::nn::{Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+
+use crate::ascc::{Ascc, AsccConfig};
+use crate::cconv::{CConv, CConvConfig};
+use crate::graph::StepGraph;
+use crate::network::config::{NetworkConfig, Variant};
+use crate::network::dlf::bias_rows;
+use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
+use crate::network::rotation::{rotate_points, rotate_tensor, rotation_to_minus_y};
+use crate::network::{boundary_feature_tensor, scale_output};
+use crate::voxel::{voxel_sample, VoxelGrid};
+
+/// One hidden CConv: hierarchical layer (1-based), output level, input level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvSlot {
+    pub layer: usize,
+    pub out_level: usize,
+    pub in_level: usize,
+}
+
+/// The hidden CConvs in DMCF's order (layer, output level, input level).
+pub fn conv_slots(cfg: &NetworkConfig) -> Vec<ConvSlot> {
+    let mut v = Vec::new();
+    for layer in 1..cfg.channels.len() {
+        for out_level in 0..cfg.channels[layer].len() {
+            for in_level in 0..cfg.channels[layer - 1].len() {
+                v.push(ConvSlot { layer, out_level, in_level });
+            }
+        }
+    }
+    v
+}
+
+/// The denses: (layer, level) for every output level that also exists in the previous layer.
+pub fn dense_slots(cfg: &NetworkConfig) -> Vec<(usize, usize)> {
+    let mut v = Vec::new();
+    for layer in 1..cfg.channels.len() {
+        for level in 0..cfg.channels[layer].len().min(cfg.channels[layer - 1].len()) {
+            v.push((layer, level));
+        }
+    }
+    v
+}
+
+/// The channel width of (layer, level); layer 0 is the input stage (3·C0).
+fn width(cfg: &NetworkConfig, layer: usize, level: usize) -> usize {
+    if layer == 0 {
+        3 * cfg.channels[0][0]
+    } else {
+        cfg.channels[layer][level]
+    }
+}
+
+fn conv_config(cfg: &NetworkConfig, cin: usize, cout: usize, radius: f32) -> CConvConfig {
+    let mut c = CConvConfig::new(cin, cout, radius);
+    c.kernel_size = cfg.kernel_size;
+    c.coordinate_mapping = cfg.coordinate_mapping;
+    c.interpolation = cfg.interpolation;
+    c.window = cfg.window;
+    c.ignore_query_point = cfg.fluid_ignore_query_point;
+    c
+}
+
+/// The output layer's ASCC settings.
+pub fn ascc_config(cfg: &NetworkConfig, cin: usize) -> AsccConfig {
+    let mut a = AsccConfig::new(cin, cfg.active_axes().len(), cfg.radii[0]);
+    a.kernel_size = cfg.output_kernel_size;
+    a.coordinate_mapping = cfg.coordinate_mapping;
+    a.interpolation = cfg.interpolation;
+    a.window = cfg.output_window;
+    a
+}
+
+/// The No-Sym output layer: a CConv with the ASCC's kernel, window and radius, self excluded.
+fn nosym_config(cfg: &NetworkConfig, cin: usize) -> CConvConfig {
+    let mut c = conv_config(cfg, cin, cfg.active_axes().len(), cfg.radii[0]);
+    c.kernel_size = cfg.output_kernel_size;
+    c.window = cfg.output_window;
+    c.ignore_query_point = true;
+    c
+}
+
+/// The layers of the hierarchical network.
+#[derive(Module, Debug)]
+pub struct HierNet {
+    pub fluid_conv: CConv,
+    pub obs_conv: CConv,
+    pub fluid_dense: Linear,
+    pub obs_dense: Linear,
+    /// In the order of [`conv_slots`].
+    pub convs: Vec<CConv>,
+    /// In the order of [`dense_slots`].
+    pub denses: Vec<Linear>,
+    /// `ascc` variant.
+    pub ascc: Option<Ascc>,
+    /// `nosym` variant.
+    pub out_conv: Option<CConv>,
+}
+
+impl HierNet {
+    /// A randomly initialised network.
+    pub fn init(cfg: &NetworkConfig, device: &Device) -> Self {
+        let c0 = cfg.channels[0][0];
+        let r0 = cfg.radii[0];
+        let convs = conv_slots(cfg)
+            .iter()
+            .map(|s| {
+                let r = cfg.radii[s.in_level.max(s.out_level)];
+                conv_config(cfg, width(cfg, s.layer - 1, s.in_level), width(cfg, s.layer, s.out_level), r).init(device)
+            })
+            .collect();
+        let denses = dense_slots(cfg)
+            .iter()
+            .map(|&(layer, level)| {
+                LinearConfig::new(width(cfg, layer - 1, level), width(cfg, layer, level)).init(device)
+            })
+            .collect();
+        let last = *cfg.channels.last().and_then(|l| l.first()).expect("validated");
+        HierNet {
+            fluid_conv: conv_config(cfg, cfg.fluid_in_channels(), c0, r0).init(device),
+            obs_conv: conv_config(cfg, cfg.boundary_in_channels(), c0, r0).init(device),
+            fluid_dense: LinearConfig::new(cfg.fluid_in_channels(), c0).init(device),
+            obs_dense: LinearConfig::new(cfg.boundary_in_channels(), c0).init(device),
+            convs,
+            denses,
+            ascc: (cfg.variant == Variant::Ascc).then(|| ascc_config(cfg, last).init(device)),
+            out_conv: (cfg.variant == Variant::Nosym).then(|| nosym_config(cfg, last).init(device)),
+        }
+    }
+
+    /// Δx for the fluid of `input`.
+    pub fn forward(
+        &self,
+        cfg: &NetworkConfig,
+        input: &StepInput,
+        graph: &mut StepGraph,
+    ) -> Result<StepOutput, NetworkError> {
+        check_input(input)?;
+        let device = graph.device().clone();
+        let n = input.pos_star.len();
+
+        // Rotation normalisation: gravity to −y.
+        let rot = cfg.rotation_normalisation.then(|| rotation_to_minus_y(input.gravity));
+        let (pos, bnd, normals, vel) = match &rot {
+            Some(r) => (
+                rotate_points(r, input.pos_star),
+                rotate_points(r, input.boundary),
+                rotate_points(r, input.normals),
+                rotate_tensor(r, input.vel_star.clone()),
+            ),
+            None => (input.pos_star.to_vec(), input.boundary.to_vec(), input.normals.to_vec(), input.vel_star.clone()),
+        };
+        let gravity = match &rot {
+            Some(r) => rotate_points(r, &[input.gravity])[0],
+            None => input.gravity,
+        };
+
+        // Boundary particles near the fluid only.
+        let kept: Vec<usize> =
+            if cfg.boundary_filter { keep_near(&pos, &bnd, cfg.margin()) } else { (0..bnd.len()).collect() };
+        let bnd: Vec<_> = kept.iter().map(|&i| bnd[i]).collect();
+        let normals: Vec<_> = kept.iter().map(|&i| normals[i]).collect();
+        let all: Vec<_> = pos.iter().chain(&bnd).copied().collect();
+        let n_all = all.len();
+
+        let fluid_set = graph.add_set(pos);
+        let bnd_set = graph.add_set(bnd);
+        let mut levels = vec![graph.add_set(all)];
+        for &stride in &cfg.strides[1..] {
+            let grid = VoxelGrid {
+                voxel: cfg.voxel_size.map(|v| v * stride as f32),
+                hysteresis: cfg.hysteresis,
+                centralize: cfg.centralize,
+                pad: 0,
+            };
+            let pts = voxel_sample(graph.set(levels[0]), &grid);
+            levels.push(graph.add_set(pts));
+        }
+        let level_counts: Vec<usize> = levels.iter().map(|&l| graph.set(l).len()).collect();
+
+        // Input stage.
+        let mut ff = with_ones(vel);
+        if cfg.use_acc {
+            let g = Tensor::<1>::from_floats(gravity, &device).unsqueeze::<2>().expand([n as i64, -1]);
+            ff = Tensor::cat(vec![ff, g], 1);
+        }
+        let st = graph.cconv(&self.fluid_conv.config, fluid_set, levels[0])?;
+        let c_fluid = self.fluid_conv.forward(ff.clone(), &st);
+        let d_fluid = self.fluid_dense.forward(ff);
+        let (c_obs, dense) = if kept.is_empty() {
+            (bias_rows(&self.obs_conv, n_all, &device), d_fluid)
+        } else {
+            let bf = boundary_feature_tensor(cfg, &normals, &device);
+            let st = graph.cconv(&self.obs_conv.config, bnd_set, levels[0])?;
+            (self.obs_conv.forward(bf.clone(), &st), Tensor::cat(vec![d_fluid, self.obs_dense.forward(bf)], 0))
+        };
+        let mut prev = vec![Tensor::cat(vec![c_fluid, c_obs, dense], 1)];
+
+        // Hierarchical layers.
+        let slots = conv_slots(cfg);
+        let dslots = dense_slots(cfg);
+        for layer in 1..cfg.channels.len() {
+            let activated: Vec<Tensor<2>> = prev.iter().map(|f| relu(f.clone())).collect();
+            let mut next = Vec::new();
+            for out_level in 0..cfg.channels[layer].len() {
+                let mut acc: Option<Tensor<2>> = None;
+                for (in_level, x) in activated.iter().enumerate() {
+                    let k = slots
+                        .iter()
+                        .position(|s| *s == super::hierarchy::ConvSlot { layer, out_level, in_level })
+                        .expect("slot exists");
+                    let conv = &self.convs[k];
+                    let st = graph.cconv(&conv.config, levels[in_level], levels[out_level])?;
+                    let mut y = conv.forward(x.clone(), &st);
+                    if in_level == out_level {
+                        let d = dslots.iter().position(|&s| s == (layer, out_level)).expect("dense exists");
+                        y = y + self.denses[d].forward(x.clone());
+                        if y.dims()[1] == prev[out_level].dims()[1] {
+                            y = y + prev[out_level].clone();
+                        }
+                    }
+                    acc = Some(match acc {
+                        Some(a) => a + y,
+                        None => y,
+                    });
+                }
+                next.push(acc.expect("at least one input level"));
+            }
+            prev = next;
+        }
+
+        // Output layer on level 0.
+        let x = relu(prev.swap_remove(0));
+        let out = match (&self.ascc, &self.out_conv) {
+            (Some(a), _) => {
+                let st = graph.ascc(&a.config, levels[0])?;
+                a.forward(x, &st)
+            }
+            (None, Some(c)) => {
+                let st = graph.cconv(&c.config, levels[0], levels[0])?;
+                c.forward(x, &st)
+            }
+            (None, None) => unreachable!("a hierarchical network has an output layer"),
+        };
+        let [_, cout] = out.dims();
+        let fluid_out = out.slice([0..n, 0..cout]);
+        let mut correction = scale_output(cfg, fluid_out, cfg.active_axes());
+        if let Some(r) = &rot {
+            correction = rotate_tensor(&r.transpose(), correction);
+        }
+        let counts = graph.neighbors(fluid_set, levels[0], cfg.radii[0], false)?.counts();
+        Ok(StepOutput {
+            correction,
+            fluid_neighbors: counts[..n].iter().map(|&c| c as u32).collect(),
+            level_counts,
+            boundary_kept: kept.len(),
+            timings: graph.timings,
+        })
+    }
+}
+
+/// Indices of `boundary` points inside the bbox of `fluid` ± `margin` on every axis (DMCF's
+/// filter: `min(x*) − margin ≤ b ≤ max(x*) + margin`).
+pub fn keep_near(fluid: &[[f32; 3]], boundary: &[[f32; 3]], margin: f32) -> Vec<usize> {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in fluid {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let lo = lo.map(|v| v - margin);
+    let hi = hi.map(|v| v + margin);
+    (0..boundary.len()).filter(|&i| (0..3).all(|a| boundary[i][a] >= lo[a] && boundary[i][a] <= hi[a])).collect()
+}
