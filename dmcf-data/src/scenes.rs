@@ -289,6 +289,8 @@ impl Family {
                 solver.gravity = [0.0, -10.0, 0.0];
                 solver.viscosity = 0.1;
                 solver.max_density_error = 0.01;
+                solver.error_norm = crate::sph::dfsph::ErrorNorm::Max;
+                solver.boundary_pressure_factor = 2.0;
                 let span = c.max_particles.saturating_sub(c.min_particles) + 1;
                 let n = match &c.counts {
                     Some(counts) if !counts.is_empty() => counts[index % counts.len()],

@@ -176,3 +176,42 @@ fn non_finite_input_is_an_error() {
     let e = Solver::new(cfg, vec![[0.0; 3]], vec![[f64::NAN, 0.0, 0.0]], Vec::new()).unwrap_err();
     assert!(e.to_string().contains("fluid velocity 0"), "{e}");
 }
+
+/// The 1D "standing liquid" columns of the training data stand still: after 200 frames
+/// (0.5 s) every particle of a 5-, 20- or 40-particle column moves slower than 2 mm/s, the top
+/// keeps its height within 1 % (the compression bound) + 0.1 spacing and every gap is the spacing within 3 % (the compression bound is 1 %; the free-surface particle, under-dense, sits up to 2 % high). A single
+/// particle is under-dense at its start (it has no fluid neighbour) and settles into the wall's
+/// kernel range: it must stay above the wall and slower than 2 cm/s.
+#[test]
+fn one_dimensional_columns_stand_still() {
+    use dmcf_data::generate::simulate_scene;
+    use dmcf_data::scenes::{Column1d, Family};
+    let family = Family::Column1d(Column1d {
+        min_particles: 1,
+        max_particles: 40,
+        spacing: 0.005,
+        free_fall: false,
+        counts: Some(vec![1, 5, 20, 40]),
+    });
+    for index in 0..4 {
+        let frames = simulate_scene(&family, 0, index, 201, "col").unwrap();
+        let (first, last) = (&frames[0], &frames[200]);
+        let n = first.len();
+        let vmax = last.vel.iter().map(|v| v[1].abs()).fold(0.0f32, f32::max);
+        let top0 = first.pos.iter().map(|p| p[1]).fold(f32::MIN, f32::max);
+        let top1 = last.pos.iter().map(|p| p[1]).fold(f32::MIN, f32::max);
+        println!("column of {n}: max |v| {vmax:.2e} m/s after 0.5 s, top {top0:.5} → {top1:.5} m");
+        if n == 1 {
+            assert!(vmax < 0.02 && top1 > 0.0, "single particle: |v| {vmax}, y {top1}");
+            continue;
+        }
+        assert!(vmax < 2e-3, "column of {n}: max |v| {vmax} m/s");
+        assert!((top1 - top0).abs() < 0.01 * top0 + 0.1 * 0.005, "column of {n}: top moved {} m", top1 - top0);
+        // Gaps between neighbours stay within 1 % + the top's free-surface relaxation.
+        let mut y: Vec<f32> = last.pos.iter().map(|p| p[1]).collect();
+        y.sort_by(f32::total_cmp);
+        for w in y.windows(2) {
+            assert!((w[1] - w[0] - 0.005).abs() < 0.03 * 0.005, "column of {n}: gap {}", w[1] - w[0]);
+        }
+    }
+}

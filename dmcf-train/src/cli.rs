@@ -23,6 +23,12 @@ pub enum Command {
     Vtk(crate::data_cmds::VtkArgs),
     /// Compute every metric between a predicted and a ground-truth rollout file.
     Compare(crate::data_cmds::CompareArgs),
+    /// Train a network from a config (`configs/*.toml`); generates the dataset when missing.
+    Train(crate::train_cmds::TrainArgs),
+    /// Roll out the test split with a trained model and report every metric.
+    Eval(crate::train_cmds::EvalArgs),
+    /// Roll out one scene file with a model; writes the frames as `*.msgpack.zst`.
+    Rollout(crate::train_cmds::RolloutArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -34,5 +40,8 @@ pub fn main() -> Result<()> {
         Command::Inspect(args) => crate::data_cmds::inspect(&args),
         Command::Compare(args) => crate::data_cmds::compare_cmd(&args),
         Command::Vtk(args) => crate::data_cmds::vtk(&args),
+        Command::Train(args) => crate::train_cmds::train(&args),
+        Command::Eval(args) => crate::train_cmds::eval(&args),
+        Command::Rollout(args) => crate::train_cmds::rollout(&args),
     }
 }

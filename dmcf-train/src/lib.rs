@@ -1,8 +1,18 @@
 //! # dmcf-train
 //!
-//! The trainer and the `dmcf` command-line tool. Subcommands so far: `demo`, `generate`, `inspect`, `compare`;
-//! `train`, `eval` and `rollout` arrive with the trainer.
+//! The trainer (unrolled-rollout loss, warm-up schedule, checkpoints; method.md §6) and the
+//! `dmcf` command-line tool: `demo`, `generate`, `inspect`, `compare`, `vtk`, `train`, `eval`,
+//! `rollout`.
 
+pub mod checkpoint;
 pub mod cli;
+pub mod config;
 pub mod data_cmds;
+pub mod dataset;
 pub mod demo;
+pub mod eval;
+pub mod loss;
+pub mod picture;
+pub mod schedule;
+pub mod train_cmds;
+pub mod trainer;

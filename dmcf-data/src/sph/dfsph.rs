@@ -50,9 +50,56 @@ pub struct SolverConfig {
     /// Iteration cap of both solvers.
     #[serde(default = "default_iterations")]
     pub max_iterations: usize,
+    /// Iterations the pressure solver always runs (SPlisHSPlasH: 2). With 0, a compression below
+    /// the bound is left alone, accumulates over sub-steps up to the bound and is then removed in
+    /// one sub-step as a velocity kick of ~bound·spacing/dt: the smaller the step, the harder the
+    /// kick (a 1D column bounced at 0.5 m/s with 0.1 ms steps).
+    #[serde(default = "two")]
+    pub min_iterations: usize,
     /// Run the divergence-free solver (DFSPH); off gives a plain implicit constant-density SPH.
     #[serde(default = "yes")]
     pub divergence_solver: bool,
+    /// How the solvers' errors are reduced over particles before the stopping test.
+    #[serde(default)]
+    pub error_norm: ErrorNorm,
+    /// Weight of the particle's own stiffness in its boundary pressure term, `Ψ_b · f · κ_i/ρ_i`:
+    /// 1 is Akinci et al.'s form; 2 mirrors the particle's pressure onto the boundary particle
+    /// (`p_b = p_i` in the symmetric `κ_i/ρ_i + κ_b/ρ_b`). With one neighbour per side (1D,
+    /// support 2 spacings) only mirroring lets the bottom particle's own pressure lift it: with
+    /// 1 its pushes on the wall and on the particle above cancel and the column's weight is
+    /// carried by a checkerboard of pressures.
+    #[serde(default = "one")]
+    pub boundary_pressure_factor: f64,
+}
+
+fn two() -> usize {
+    2
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Reduction of the per-particle compression (or divergence) for the stopping test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorNorm {
+    /// The average over all particles (DFSPH's usual test).
+    #[default]
+    Mean,
+    /// The largest: every particle within the bound. Needed where few particles carry the load
+    /// (a 1D column: its bottom particle alone holds the column up, and an average over a tall
+    /// column lets it sink by several percent before any pressure acts, then rebound).
+    Max,
+}
+
+impl ErrorNorm {
+    fn reduce(self, v: &[f64]) -> f64 {
+        match self {
+            ErrorNorm::Mean => v.iter().sum::<f64>() / v.len().max(1) as f64,
+            ErrorNorm::Max => v.iter().copied().fold(0.0, f64::max),
+        }
+    }
 }
 
 fn default_rho() -> f64 {
@@ -103,7 +150,10 @@ impl SolverConfig {
             max_density_error: default_density_error(),
             max_divergence_error: default_divergence_error(),
             max_iterations: default_iterations(),
+            min_iterations: 2,
             divergence_solver: true,
+            error_norm: ErrorNorm::Mean,
+            boundary_pressure_factor: 1.0,
         }
     }
 
@@ -349,6 +399,7 @@ impl Solver {
     /// `v_i −= dt [Σ_j m (κ_i/ρ_i + κ_j/ρ_j) ∇W_ij + Σ_b Ψ_b (κ_i/ρ_i) ∇W_ib]`.
     fn apply_stiffness(&mut self, kappa: &[f64], dt: f64) {
         let (m, rho, psi) = (self.mass, &self.density, &self.boundary_psi);
+        let fb = self.config.boundary_pressure_factor;
         let k_over_rho: Vec<f64> = kappa.iter().zip(rho).map(|(k, r)| if *r > 0.0 { k / r } else { 0.0 }).collect();
         let dv: Vec<[f64; 3]> = self
             .fluid_pairs
@@ -364,7 +415,7 @@ impl Solver {
                     }
                 }
                 for p in bp {
-                    let s = psi[p.j as usize] * k_over_rho[i];
+                    let s = psi[p.j as usize] * fb * k_over_rho[i];
                     for c in 0..3 {
                         a[c] += s * p.g[c];
                     }
@@ -392,7 +443,6 @@ impl Solver {
     fn divergence_solve(&mut self, dt: f64, kappa_sum: &mut [f64]) -> usize {
         let rho0 = self.config.rest_density;
         let min_nb = self.min_neighbours();
-        let n = self.len().max(1) as f64;
         for it in 0..self.config.max_iterations {
             let rate: Vec<f64> = self
                 .density_rate()
@@ -407,8 +457,8 @@ impl Solver {
                     }
                 })
                 .collect();
-            let avg = rate.iter().sum::<f64>() / n * dt / rho0;
-            if avg <= self.config.max_divergence_error {
+            let err = self.config.error_norm.reduce(&rate) * dt / rho0;
+            if err <= self.config.max_divergence_error {
                 return it;
             }
             let kappa: Vec<f64> = rate.iter().zip(&self.alpha).map(|(d, a)| d / dt * a).collect();
@@ -424,14 +474,14 @@ impl Solver {
     /// Adds its stiffness to `pressure_sum`.
     fn pressure_solve(&mut self, dt: f64, pressure_sum: &mut [f64]) -> (usize, f64) {
         let rho0 = self.config.rest_density;
-        let n = self.len().max(1) as f64;
         let mut err_avg = 0.0;
         let mut iterations = 0;
         for it in 0..=self.config.max_iterations {
             let rate = self.density_rate();
             let excess: Vec<f64> = self.density.iter().zip(&rate).map(|(r, d)| (r + dt * d - rho0).max(0.0)).collect();
-            err_avg = excess.iter().sum::<f64>() / n / rho0;
-            if err_avg <= self.config.max_density_error || it == self.config.max_iterations {
+            err_avg = self.config.error_norm.reduce(&excess) / rho0;
+            let done = err_avg <= self.config.max_density_error && it >= self.config.min_iterations;
+            if done || it == self.config.max_iterations {
                 iterations = it;
                 break;
             }

@@ -1,0 +1,100 @@
+//! Checkpoints: the model's parameters, the optimiser state and the trainer's position in one
+//! file, written to a temp file and renamed (a crash never leaves a half-written checkpoint).
+//!
+//! Layout: `DMCFCKPT1\n`, then three length-prefixed (u64 LE) blocks: JSON [`CheckpointMeta`],
+//! the Burn module record (burnpack bytes), the Burn optimiser record (burnpack bytes; may be
+//! empty for an inference-only export).
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+use dmcf_core::Network;
+use serde::{Deserialize, Serialize};
+
+const MAGIC: &[u8] = b"DMCFCKPT1\n";
+
+/// What the trainer needs to continue.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    /// Optimiser steps done.
+    pub step: usize,
+    /// Best validation error so far (mean distance, metres).
+    pub best_valid: Option<f64>,
+    /// The `[model]` table the network was built from.
+    pub model: toml::Table,
+}
+
+/// Writes a checkpoint atomically.
+pub fn save(path: &Path, meta: &CheckpointMeta, model: &Network, optim: Option<&ModuleOptimizer>) -> Result<()> {
+    let m = model.clone().into_record().into_bytes().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let o = match optim {
+        Some(o) => o.into_bytes().map_err(|e| anyhow::anyhow!("{e:?}"))?.to_vec(),
+        None => Vec::new(),
+    };
+    let json = serde_json::to_vec(meta)?;
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("temp file in {}", dir.display()))?;
+    tmp.write_all(MAGIC)?;
+    for block in [&json[..], &m[..], &o[..]] {
+        tmp.write_all(&(block.len() as u64).to_le_bytes())?;
+        tmp.write_all(block)?;
+    }
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).with_context(|| format!("renaming the checkpoint to {}", path.display()))?;
+    Ok(())
+}
+
+/// A checkpoint read back: metadata and the raw records.
+pub struct Loaded {
+    pub meta: CheckpointMeta,
+    model: Vec<u8>,
+    optim: Vec<u8>,
+}
+
+/// Reads a checkpoint; errors name the file and the block.
+pub fn load(path: &Path) -> Result<Loaded> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    if !bytes.starts_with(MAGIC) {
+        bail!("{}: not a dmcf checkpoint", path.display());
+    }
+    let mut at = MAGIC.len();
+    let mut blocks = Vec::new();
+    for name in ["metadata", "model", "optimizer"] {
+        let len = bytes
+            .get(at..at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
+            .with_context(|| format!("{}: truncated before the {name} block", path.display()))?;
+        at += 8;
+        let block = bytes.get(at..at + len).with_context(|| format!("{}: truncated {name} block", path.display()))?;
+        blocks.push(block.to_vec());
+        at += len;
+    }
+    let meta: CheckpointMeta =
+        serde_json::from_slice(&blocks[0]).with_context(|| format!("{}: bad metadata", path.display()))?;
+    Ok(Loaded { meta, optim: blocks.pop().unwrap(), model: blocks.pop().unwrap() })
+}
+
+impl Loaded {
+    /// Loads the parameters into `model` (built from the same config).
+    pub fn model(&self, model: Network) -> Result<Network> {
+        let rec = ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.model.clone()))
+            .map_err(|e| anyhow::anyhow!("checkpoint model record: {e:?}"))?;
+        model.try_load_record(rec).map_err(|e| anyhow::anyhow!("checkpoint does not fit the model: {e:?}"))
+    }
+
+    /// The optimiser state loaded into `optim` (None when the checkpoint has none).
+    pub fn optimizer(&self, optim: ModuleOptimizer) -> Result<ModuleOptimizer> {
+        if self.optim.is_empty() {
+            return Ok(optim);
+        }
+        optim
+            .from_bytes(Bytes::from_bytes_vec(self.optim.clone()))
+            .map_err(|e| anyhow::anyhow!("checkpoint optimizer record: {e:?}"))
+    }
+}

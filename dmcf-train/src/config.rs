@@ -1,0 +1,349 @@
+//! The training config (`dmcf train CONFIG`): TOML with `[data]`, `[model]`, `[train]`,
+//! `[eval]`. Every field is documented and defaulted except the dataset; unknown keys are an
+//! error naming the key and the file; `--set section.key=value` overrides a key (the value is
+//! read as TOML, else as a string).
+
+use std::path::{Path, PathBuf};
+
+use dmcf_core::network::NetworkConfig;
+use serde::{Deserialize, Serialize};
+
+/// A config problem, naming the file (and the key where there is one).
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {message}", file.display())]
+pub struct ConfigFileError {
+    pub file: PathBuf,
+    pub message: String,
+}
+
+/// `[data]`: where the dataset is and how to make it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataSection {
+    /// Dataset directory with `train/`, `valid/`, `test/` (relative to the config file).
+    pub dataset: PathBuf,
+    /// Generation config (`configs/data/*.toml`) run by `dmcf train` when the dataset is missing.
+    #[serde(default)]
+    pub generate: Option<PathBuf>,
+}
+
+fn d_steps() -> usize {
+    50_000
+}
+fn d_batch() -> usize {
+    4
+}
+fn d_lr() -> f64 {
+    1e-3
+}
+fn d_lr_bounds() -> Vec<usize> {
+    vec![20_000, 25_000, 30_000, 35_000, 40_000, 45_000]
+}
+fn d_windows() -> Vec<usize> {
+    vec![3, 5]
+}
+fn d_window_bounds() -> Vec<usize> {
+    vec![15_000]
+}
+fn d_blend() -> usize {
+    200
+}
+fn d_warmup_max() -> Vec<usize> {
+    vec![0, 5, 10, 20]
+}
+fn d_warmup_bounds() -> Vec<usize> {
+    vec![10_000, 20_000, 30_000]
+}
+fn d_density() -> f64 {
+    0.05
+}
+fn d_fac() -> f64 {
+    1000.0
+}
+fn d_nscale() -> f64 {
+    0.25
+}
+fn d_gamma() -> f64 {
+    0.5
+}
+fn d_jitter() -> f32 {
+    5e-4
+}
+fn d_every() -> usize {
+    1000
+}
+fn d_out() -> PathBuf {
+    PathBuf::from("runs/default")
+}
+fn d_vframes() -> usize {
+    50
+}
+
+/// `[train]`: method.md §6 (defaults: the 1D column's settings).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainSection {
+    /// Optimiser steps.
+    #[serde(default = "d_steps")]
+    pub steps: usize,
+    /// Scenes per batch.
+    #[serde(default = "d_batch")]
+    pub batch: usize,
+    /// Initial learning rate.
+    #[serde(default = "d_lr")]
+    pub lr: f64,
+    /// Steps at which the learning rate halves.
+    #[serde(default = "d_lr_bounds")]
+    pub lr_halve_at: Vec<usize>,
+    /// Rollout lengths T (frames with gradients) …
+    #[serde(default = "d_windows")]
+    pub windows: Vec<usize>,
+    /// … switching at these steps.
+    #[serde(default = "d_window_bounds")]
+    pub window_bounds: Vec<usize>,
+    /// Steps over which a newly added frame is blended into the loss.
+    #[serde(default = "d_blend")]
+    pub window_blend: usize,
+    /// Maximum warm-up W (frames without gradients) …
+    #[serde(default = "d_warmup_max")]
+    pub warmup_max: Vec<usize>,
+    /// … switching at these steps.
+    #[serde(default = "d_warmup_bounds")]
+    pub warmup_bounds: Vec<usize>,
+    /// Warm-up stops early when the max-density error exceeds this and is rising.
+    #[serde(default = "d_density")]
+    pub max_density_error: f64,
+    /// Loss factor `fac`.
+    #[serde(default = "d_fac")]
+    pub loss_factor: f64,
+    /// Neighbour weight `s` in `exp(−s·c_i)`.
+    #[serde(default = "d_nscale")]
+    pub neighbor_scale: f64,
+    /// Exponent of the distance: `(|x − y|² + 1e-9)^gamma`.
+    #[serde(default = "d_gamma")]
+    pub gamma: f64,
+    /// σ of the Gaussian jitter on input positions, metres.
+    #[serde(default = "d_jitter")]
+    pub jitter: f32,
+    /// Random rotation about the gravity axis (3D augmentation).
+    #[serde(default)]
+    pub rotate: bool,
+    /// Seed of everything random in training.
+    #[serde(default)]
+    pub seed: u64,
+    /// Checkpoint every N steps.
+    #[serde(default = "d_every")]
+    pub checkpoint_every: usize,
+    /// Validate every N steps (0: never).
+    #[serde(default = "d_every")]
+    pub validate_every: usize,
+    /// Frames of each validation rollout.
+    #[serde(default = "d_vframes")]
+    pub validate_frames: usize,
+    /// Run directory (relative to the config file): checkpoints, log, metrics.
+    #[serde(default = "d_out")]
+    pub out: PathBuf,
+}
+
+fn d_eframes() -> usize {
+    200
+}
+fn d_emd_max() -> usize {
+    5000
+}
+
+/// `[eval]`: rollouts on the test split.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalSection {
+    /// Split to evaluate.
+    #[serde(default = "d_split")]
+    pub split: String,
+    /// Frames per rollout (capped by the scene's length).
+    #[serde(default = "d_eframes")]
+    pub frames: usize,
+    /// Skip the exact EMD above this many particles.
+    #[serde(default = "d_emd_max")]
+    pub emd_max_particles: usize,
+    /// Dataset to evaluate on, if not `[data] dataset` (relative to the config file).
+    #[serde(default)]
+    pub dataset: Option<PathBuf>,
+    /// Generation config for `dataset` when it is missing.
+    #[serde(default)]
+    pub generate: Option<PathBuf>,
+}
+fn d_split() -> String {
+    "test".into()
+}
+
+impl Default for EvalSection {
+    fn default() -> Self {
+        EvalSection {
+            split: d_split(),
+            frames: d_eframes(),
+            emd_max_particles: d_emd_max(),
+            dataset: None,
+            generate: None,
+        }
+    }
+}
+
+/// Published weights to import instead of training (`[weights]`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeightsSection {
+    /// safetensors file (relative to the config file).
+    pub file: PathBuf,
+    /// `dlf` (DeepLagrangianFluids state dict) or `dmcf` (DMCF TensorFlow variables).
+    pub format: WeightsFormat,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WeightsFormat {
+    Dlf,
+    Dmcf,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    data: Option<DataSection>,
+    #[serde(default)]
+    weights: Option<WeightsSection>,
+    model: toml::Table,
+    #[serde(default)]
+    train: Option<toml::Table>,
+    #[serde(default)]
+    eval: Option<EvalSection>,
+}
+
+/// A whole training config, paths resolved against the config file's directory.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainConfig {
+    pub file: PathBuf,
+    pub data: Option<DataSection>,
+    pub weights: Option<WeightsSection>,
+    pub model: NetworkConfig,
+    /// The `[model]` table as given (with overrides), for the checkpoint.
+    pub model_table: toml::Table,
+    pub train: TrainSection,
+    pub eval: EvalSection,
+}
+
+/// Applies `key.path=value` to a table.
+pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), String> {
+    let (path, value) = assignment.split_once('=').ok_or_else(|| format!("--set {assignment}: expected key=value"))?;
+    let value: toml::Value = format!("v = {value}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    let keys: Vec<&str> = path.trim().split('.').collect();
+    let mut t = table;
+    for k in &keys[..keys.len() - 1] {
+        t = t
+            .entry(k.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| format!("--set {assignment}: `{k}` is not a table"))?;
+    }
+    t.insert(keys[keys.len() - 1].to_string(), value);
+    Ok(())
+}
+
+impl TrainConfig {
+    /// Reads `path` and applies `overrides` (`section.key=value`).
+    pub fn from_file(path: &Path, overrides: &[String]) -> Result<Self, ConfigFileError> {
+        let e = |message: String| ConfigFileError { file: path.to_path_buf(), message };
+        let text = std::fs::read_to_string(path).map_err(|x| e(x.to_string()))?;
+        let mut table: toml::Table = text.parse().map_err(|x: toml::de::Error| e(x.to_string()))?;
+        for o in overrides {
+            apply_override(&mut table, o).map_err(e)?;
+        }
+        let raw: RawFile = toml::Value::Table(table).try_into().map_err(|x: toml::de::Error| e(x.to_string()))?;
+        let model = NetworkConfig::from_table(raw.model.clone()).map_err(|x| e(x.to_string()))?;
+        let train: TrainSection = toml::Value::Table(raw.train.unwrap_or_default())
+            .try_into()
+            .map_err(|x: toml::de::Error| e(format!("[train]: {x}")))?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut data = raw.data;
+        if let Some(d) = &mut data {
+            d.dataset = dir.join(&d.dataset);
+            d.generate = d.generate.as_ref().map(|g| dir.join(g));
+        }
+        let mut weights = raw.weights;
+        if let Some(w) = &mut weights {
+            w.file = dir.join(&w.file);
+        }
+        let mut train = train;
+        train.out = dir.join(&train.out);
+        let mut eval = raw.eval.unwrap_or_default();
+        eval.dataset = eval.dataset.map(|d| dir.join(d));
+        eval.generate = eval.generate.map(|g| dir.join(g));
+        let cfg = TrainConfig { file: path.to_path_buf(), data, weights, model, model_table: raw.model, train, eval };
+        cfg.validate().map_err(e)?;
+        Ok(cfg)
+    }
+
+    /// The dataset of the evaluation and the config that generates it.
+    pub fn eval_dataset(&self) -> Option<(PathBuf, Option<PathBuf>)> {
+        match &self.eval.dataset {
+            Some(d) => Some((d.clone(), self.eval.generate.clone())),
+            None => self.data.as_ref().map(|d| (d.dataset.clone(), d.generate.clone())),
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let t = &self.train;
+        if t.batch == 0 {
+            return Err("train.batch: must be at least 1".into());
+        }
+        if t.windows.is_empty() || t.windows.contains(&0) || t.window_bounds.len() + 1 != t.windows.len() {
+            return Err("train.windows / train.window_bounds: need k+1 positive windows for k bounds".into());
+        }
+        if t.warmup_max.is_empty() || t.warmup_bounds.len() + 1 != t.warmup_max.len() {
+            return Err("train.warmup_max / train.warmup_bounds: need k+1 values for k bounds".into());
+        }
+        if !(t.lr.is_finite() && t.lr > 0.0) {
+            return Err(format!("train.lr: must be positive, got {}", t.lr));
+        }
+        if t.checkpoint_every == 0 {
+            return Err("train.checkpoint_every: must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(text: &str) -> (tempfile::TempDir, PathBuf) {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("c.toml");
+        std::fs::write(&p, text).unwrap();
+        (d, p)
+    }
+
+    #[test]
+    fn defaults_overrides_and_errors_name_key_and_file() {
+        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nsteps = 10\n");
+        let c = TrainConfig::from_file(&p, &[]).unwrap();
+        assert_eq!(c.train.steps, 10);
+        assert_eq!(c.train.batch, 4);
+        let c = TrainConfig::from_file(&p, &["train.lr=5e-4".into(), "model.variant=nosym".into()]).unwrap();
+        assert_eq!(c.train.lr, 5e-4);
+        assert_eq!(c.model.variant, dmcf_core::Variant::Nosym);
+
+        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nstepz = 10\n");
+        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        assert!(msg.contains("stepz") && msg.contains("c.toml"), "{msg}");
+        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\nradiis = [1]\n");
+        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        assert!(msg.contains("radiis") && msg.contains("c.toml"), "{msg}");
+        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[evall]\n");
+        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        assert!(msg.contains("evall"), "{msg}");
+    }
+}

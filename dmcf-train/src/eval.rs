@@ -1,0 +1,190 @@
+//! `dmcf eval` (rollouts on the test split with every metric) and `dmcf rollout` (one scene,
+//! frames written in the original format).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use dmcf_core::network::import::{import_dlf, import_dmcf};
+use dmcf_core::simulator::rollout;
+use dmcf_core::Network;
+use dmcf_data::compare::{compare, CompareOptions, FrameMetrics};
+use dmcf_data::{write_frames, Frame};
+use serde::Serialize;
+
+use crate::checkpoint;
+use crate::config::{TrainConfig, WeightsFormat};
+use crate::dataset::{read_split, SceneData};
+use crate::picture::{scatter, PRED, TRUTH, WALL};
+
+/// The CPU inference device.
+#[allow(deprecated)]
+pub fn eval_device() -> burn::tensor::Device {
+    burn::tensor::Device::ndarray()
+}
+
+/// The network of a config: from `checkpoint` if given, else from `[weights]`, else the run's
+/// `best.ckpt`.
+pub fn load_network(cfg: &TrainConfig, ckpt: Option<&Path>) -> Result<Network> {
+    let dev = eval_device();
+    if let Some(p) = ckpt {
+        return checkpoint::load(p)?.model(Network::init(&cfg.model, &dev)).with_context(|| p.display().to_string());
+    }
+    if let Some(w) = &cfg.weights {
+        return Ok(match w.format {
+            WeightsFormat::Dlf => import_dlf(&w.file, &cfg.model, &dev)?,
+            WeightsFormat::Dmcf => import_dmcf(&w.file, &cfg.model, &dev)?,
+        });
+    }
+    let best = cfg.train.out.join("best.ckpt");
+    if best.exists() {
+        return checkpoint::load(&best)?.model(Network::init(&cfg.model, &dev));
+    }
+    bail!("no model: pass --checkpoint, add a [weights] section, or train first ({} is missing)", best.display())
+}
+
+/// The predicted frames of a rollout from frame 0 of `sd` (frame 0 = the initial state).
+pub fn predict(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec<Frame>, f64)> {
+    let f0 = &sd.frames[0];
+    let mut frames = vec![f0.clone()];
+    let t0 = std::time::Instant::now();
+    rollout(net, &sd.scene, &f0.pos, &f0.vel, steps, &eval_device(), |k, p, v, _| {
+        frames.push(Frame {
+            frame_id: f0.frame_id + k as i64,
+            scene_id: f0.scene_id.clone(),
+            pos: p.to_vec(),
+            vel: v.to_vec(),
+            m: f0.m.clone(),
+            viscosity: f0.viscosity.clone(),
+            grav: f0.grav,
+            boundary: None,
+        })
+    })
+    .with_context(|| format!("rollout of {}", sd.file.display()))?;
+    Ok((frames, t0.elapsed().as_secs_f64() / steps.max(1) as f64))
+}
+
+/// Per-scene result of `dmcf eval`.
+#[derive(Debug, Serialize)]
+pub struct SceneEval {
+    pub scene: String,
+    pub frames: usize,
+    pub seconds_per_step: f64,
+    pub mean: FrameMetrics,
+}
+
+/// The whole evaluation.
+#[derive(Debug, Serialize)]
+pub struct EvalReport {
+    pub split: String,
+    pub scenes: Vec<SceneEval>,
+    /// Means over scenes (EMD over the scenes where it was computed).
+    pub mean: FrameMetrics,
+}
+
+fn average(ms: &[&FrameMetrics]) -> FrameMetrics {
+    let n = ms.len().max(1) as f64;
+    let avg = |f: &dyn Fn(&FrameMetrics) -> f64| ms.iter().map(|m| f(m)).sum::<f64>() / n;
+    let opt = |f: &dyn Fn(&FrameMetrics) -> Option<f64>| {
+        let v: Vec<f64> = ms.iter().filter_map(|m| f(m)).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    FrameMetrics {
+        frame: 0,
+        particles: ms.iter().map(|m| m.particles).max().unwrap_or(0),
+        mean_distance: avg(&|m| m.mean_distance),
+        rmse: avg(&|m| m.rmse),
+        emd: opt(&|m| m.emd),
+        velocity_jsd: avg(&|m| m.velocity_jsd),
+        velocity_kl_components: avg(&|m| m.velocity_kl_components),
+        max_density_deviation: avg(&|m| m.max_density_deviation),
+        centre_of_mass_error: avg(&|m| m.centre_of_mass_error),
+        momentum_change: opt(&|m| m.momentum_change),
+    }
+}
+
+/// Rollouts on `cfg.eval.split`; writes `eval.json` and a picture of each scene's last frame
+/// into `out_dir`.
+pub fn evaluate(cfg: &TrainConfig, net: &Network, out_dir: &Path) -> Result<EvalReport> {
+    let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
+    let scenes = read_split(&dataset, &cfg.eval.split, cfg.model.gravity)?;
+    if scenes.is_empty() {
+        bail!("{}: split `{}` is empty", dataset.display(), cfg.eval.split);
+    }
+    std::fs::create_dir_all(out_dir)?;
+    let mut out = Vec::new();
+    for sd in &scenes {
+        let steps = cfg.eval.frames.min(sd.frames.len() - 1);
+        let (pred, sps) = predict(net, sd, steps)?;
+        let opt = CompareOptions {
+            density_radius: cfg.model.radii[0],
+            bins: 64,
+            dt: cfg.model.dt as f64,
+            gravity: sd.scene.gravity,
+            emd_max_particles: cfg.eval.emd_max_particles,
+        };
+        let c = compare(&pred, &sd.frames[..=steps], &opt).map_err(anyhow::Error::msg)?;
+        let png = out_dir.join(format!("{}.png", sd.name().trim_end_matches(".msgpack.zst")));
+        let last = pred.last().expect("frame 0 at least");
+        scatter(&png, &[(&sd.scene.boundary, WALL), (&sd.frames[steps].pos, TRUTH), (&last.pos, PRED)], 512)?;
+        out.push(SceneEval { scene: sd.name(), frames: steps, seconds_per_step: sps, mean: c.mean });
+    }
+    let mean = average(&out.iter().map(|s| &s.mean).collect::<Vec<_>>());
+    Ok(EvalReport { split: cfg.eval.split.clone(), scenes: out, mean })
+}
+
+/// Prints a report as a table.
+pub fn print_report(r: &EvalReport) {
+    println!(
+        "{:<28} {:>6} {:>11} {:>11} {:>11} {:>9} {:>9} {:>10} {:>9}",
+        "scene", "frames", "mean dist", "RMSE", "EMD", "vel JSD", "max dens", "momentum", "s/step"
+    );
+    let row = |name: &str, frames: String, m: &FrameMetrics, sps: String| {
+        println!(
+            "{:<28} {:>6} {:>11.3e} {:>11.3e} {:>11} {:>9.4} {:>9.4} {:>10} {:>9}",
+            name,
+            frames,
+            m.mean_distance,
+            m.rmse,
+            m.emd.map(|e| format!("{e:.3e}")).unwrap_or("-".into()),
+            m.velocity_jsd,
+            m.max_density_deviation,
+            m.momentum_change.map(|e| format!("{e:.2e}")).unwrap_or("-".into()),
+            sps
+        )
+    };
+    for s in &r.scenes {
+        row(&s.scene, s.frames.to_string(), &s.mean, format!("{:.4}", s.seconds_per_step));
+    }
+    row("mean", String::new(), &r.mean, String::new());
+}
+
+/// `dmcf rollout`: `steps` steps from frame 0 of `scene`, frames written to `out`.
+pub fn rollout_scene(
+    cfg: &TrainConfig,
+    net: &Network,
+    scene: &Path,
+    steps: usize,
+    out: &Path,
+    vtk: bool,
+    png: bool,
+) -> Result<PathBuf> {
+    let sd = SceneData::read(scene, cfg.model.gravity)?;
+    let (mut pred, sps) = predict(net, &sd, steps)?;
+    if let Some(b) = sd.frames[0].boundary.clone() {
+        pred[0].boundary = Some(b);
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let stem = sd.name().trim_end_matches(".msgpack.zst").to_string();
+    let file = out.join(format!("{stem}_pred.msgpack.zst"));
+    write_frames(&file, &pred)?;
+    if vtk {
+        dmcf_data::vtk::write_vtp_series(&pred, out, &stem, None)?;
+    }
+    if png {
+        for (k, f) in pred.iter().enumerate() {
+            scatter(&out.join(format!("{stem}_{k:05}.png")), &[(&sd.scene.boundary, WALL), (&f.pos, PRED)], 512)?;
+        }
+    }
+    println!("{}: {steps} steps, {:.4} s per step → {}", sd.name(), sps, file.display());
+    Ok(file)
+}

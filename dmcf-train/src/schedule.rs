@@ -1,0 +1,92 @@
+//! The training schedules of method.md §6 as pure functions of the optimiser step: learning
+//! rate, rollout length T with the blending of a newly added frame, maximum warm-up, and the
+//! frame indices of the targets.
+
+use crate::config::TrainSection;
+
+/// Number of `bounds` at or below `step`.
+fn stage(bounds: &[usize], step: usize) -> usize {
+    bounds.iter().filter(|&&b| step >= b).count()
+}
+
+/// Learning rate at `step`: `lr` halved at each of `lr_halve_at` reached.
+pub fn learning_rate(t: &TrainSection, step: usize) -> f64 {
+    t.lr * 0.5f64.powi(stage(&t.lr_halve_at, step) as i32)
+}
+
+/// The rollout length T at `step` and the loss weight of each of its frames: frames added at
+/// the last window change ramp from 1/blend to 1 over `window_blend` steps.
+pub fn window(t: &TrainSection, step: usize) -> (usize, Vec<f64>) {
+    let i = stage(&t.window_bounds, step);
+    let len = t.windows[i];
+    let mut w = vec![1.0; len];
+    if i > 0 && t.window_blend > 0 {
+        let since = step - t.window_bounds[i - 1];
+        if since < t.window_blend {
+            let ramp = (since + 1) as f64 / t.window_blend as f64;
+            for x in w.iter_mut().skip(t.windows[i - 1]) {
+                *x = ramp;
+            }
+        }
+    }
+    (len, w)
+}
+
+/// Maximum warm-up W at `step`.
+pub fn warmup_max(t: &TrainSection, step: usize) -> usize {
+    t.warmup_max[stage(&t.warmup_bounds, step)]
+}
+
+/// Frame indices of the T targets for a sample that starts at ground-truth frame `start`, was
+/// warmed up for `warm` steps (the model's state is then at time `start + warm`): the ground
+/// truth *after* the warm-up, `start + warm + 1 ..= start + warm + T`. (DMCF's code compared
+/// against frames one step behind; method.md §6.)
+pub fn target_frames(start: usize, warm: usize, len: usize) -> Vec<usize> {
+    (1..=len).map(|k| start + warm + k).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn section() -> TrainSection {
+        toml::from_str("").unwrap()
+    }
+
+    #[test]
+    fn learning_rate_halves_every_5k_from_20k() {
+        let t = section();
+        assert_eq!(learning_rate(&t, 0), 1e-3);
+        assert_eq!(learning_rate(&t, 19_999), 1e-3);
+        assert_eq!(learning_rate(&t, 20_000), 5e-4);
+        assert_eq!(learning_rate(&t, 46_000), 1e-3 / 64.0);
+    }
+
+    #[test]
+    fn window_grows_with_a_blend() {
+        let t = section();
+        assert_eq!(window(&t, 0), (3, vec![1.0; 3]));
+        let (len, w) = window(&t, 15_000);
+        assert_eq!(len, 5);
+        assert_eq!(&w[..3], &[1.0; 3]);
+        assert!((w[3] - 1.0 / 200.0).abs() < 1e-12 && w[3] == w[4]);
+        assert_eq!(window(&t, 15_199).1[4], 1.0);
+        assert_eq!(window(&t, 16_000).1, vec![1.0; 5]);
+    }
+
+    #[test]
+    fn warmup_stages() {
+        let t = section();
+        assert_eq!(warmup_max(&t, 0), 0);
+        assert_eq!(warmup_max(&t, 10_000), 5);
+        assert_eq!(warmup_max(&t, 29_999), 10);
+        assert_eq!(warmup_max(&t, 30_000), 20);
+    }
+
+    #[test]
+    fn targets_are_the_frames_after_the_warm_up() {
+        // Start at frame 4, 3 warm-up steps: the state is at frame 7; targets 8, 9, 10.
+        assert_eq!(target_frames(4, 3, 3), vec![8, 9, 10]);
+        assert_eq!(target_frames(0, 0, 2), vec![1, 2]);
+    }
+}

@@ -1,0 +1,136 @@
+//! `dmcf train`, `dmcf eval`, `dmcf rollout`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use dmcf_data::generate::{generate, GenerateConfig};
+
+use crate::config::TrainConfig;
+use crate::eval::{evaluate, load_network, print_report, rollout_scene};
+use crate::trainer::Trainer;
+
+/// Options of `dmcf train`.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    /// Training config (`configs/*.toml`).
+    pub config: PathBuf,
+    /// Override a key: `--set train.lr=5e-4` (repeatable).
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+    /// Continue from `<train.out>/last.ckpt`.
+    #[arg(long)]
+    pub resume: bool,
+    /// Skip the evaluation after training.
+    #[arg(long)]
+    pub no_eval: bool,
+}
+
+/// Options of `dmcf eval`.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    pub config: PathBuf,
+    /// Checkpoint (default: the run's best.ckpt, or the config's [weights]).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Write the report as JSON here (default `<train.out>/eval.json`).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+}
+
+/// Options of `dmcf rollout`.
+#[derive(clap::Args, Debug)]
+pub struct RolloutArgs {
+    pub config: PathBuf,
+    /// Checkpoint (default: the config's [weights], or the run's best.ckpt).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Scene in the original format (frame 0: fluid pos/vel, box/box_normals).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Steps to simulate.
+    #[arg(long, default_value_t = 100)]
+    pub steps: usize,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write `.vtp` frames.
+    #[arg(long)]
+    pub vtk: bool,
+    /// Also write PNG frames (x–y view).
+    #[arg(long)]
+    pub png: bool,
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+}
+
+/// Generates `dataset` from `gen` unless its `split/` exists.
+fn ensure(dataset: &std::path::Path, gen: Option<&std::path::Path>, split: &str) -> Result<()> {
+    if dataset.join(split).is_dir() {
+        return Ok(());
+    }
+    let gen =
+        gen.with_context(|| format!("{} has no {split}/ split and no `generate` config is named", dataset.display()))?;
+    let mut g = GenerateConfig::from_file(gen)?;
+    g.dataset.out = dataset.to_path_buf();
+    println!("generating the dataset {} from {}", dataset.display(), gen.display());
+    generate(&g, true)?;
+    Ok(())
+}
+
+fn ensure_dataset(cfg: &TrainConfig) -> Result<()> {
+    let data = cfg.data.as_ref().context("the config has no [data] section")?;
+    ensure(&data.dataset, data.generate.as_deref(), "train")?;
+    ensure_eval_dataset(cfg)
+}
+
+fn ensure_eval_dataset(cfg: &TrainConfig) -> Result<()> {
+    let (d, g) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
+    ensure(&d, g.as_deref(), &cfg.eval.split)
+}
+
+pub fn train(args: &TrainArgs) -> Result<()> {
+    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    ensure_dataset(&cfg)?;
+    let mut trainer = Trainer::new(cfg.clone(), args.resume)?;
+    println!(
+        "training {:?} ({} parameters) for {} steps on {} → {}",
+        cfg.model.variant,
+        burn::module::Module::num_params(&trainer.model),
+        cfg.train.steps,
+        cfg.data.as_ref().map(|d| d.dataset.display().to_string()).unwrap_or_default(),
+        cfg.train.out.display()
+    );
+    let t0 = std::time::Instant::now();
+    let out = trainer.run(None, true)?;
+    println!("trained {} steps in {:.1} s; checkpoints in {}", trainer.step, t0.elapsed().as_secs_f64(), out.display());
+    if !args.no_eval {
+        let net = load_network(&cfg, Some(&out.join("best.ckpt")))?;
+        let report = evaluate(&cfg, &net, &out.join("eval"))?;
+        print_report(&report);
+        let json = out.join("eval.json");
+        dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+        println!("metrics: {}  pictures: {}", json.display(), out.join("eval").display());
+    }
+    Ok(())
+}
+
+pub fn eval(args: &EvalArgs) -> Result<()> {
+    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    ensure_eval_dataset(&cfg)?;
+    let net = load_network(&cfg, args.checkpoint.as_deref())?;
+    let report = evaluate(&cfg, &net, &cfg.train.out.join("eval"))?;
+    print_report(&report);
+    let json = args.json.clone().unwrap_or_else(|| cfg.train.out.join("eval.json"));
+    dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    println!("metrics: {}", json.display());
+    Ok(())
+}
+
+pub fn rollout(args: &RolloutArgs) -> Result<()> {
+    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    let net = load_network(&cfg, args.checkpoint.as_deref())?;
+    rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
+    Ok(())
+}

@@ -1,0 +1,328 @@
+//! The trainer (method.md §6): batches of scenes, a warm-up of W steps with the current model
+//! and no gradients (stopped early when the max-density error is above the bound and rising),
+//! then T frames unrolled with gradients through the whole rollout against the ground truth
+//! *after* the warm-up, Adam with the piecewise learning rate, checkpoints, validation, and a
+//! JSON-lines log.
+//!
+//! Everything random in step k is drawn from a generator seeded by (seed, k), so a run resumed
+//! from a checkpoint continues exactly as the uninterrupted run.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use dmcf_core::simulator::{first_non_finite, host_points, rollout, step, tensor_points, Scene};
+use dmcf_core::Network;
+use dmcf_data::metrics::{max_density_deviation, mean_distance};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::checkpoint::{self, CheckpointMeta};
+use crate::config::TrainConfig;
+use crate::dataset::{read_split, SceneData};
+use crate::loss::frame_loss;
+use crate::schedule::{learning_rate, target_frames, warmup_max, window};
+
+type P3 = [f32; 3];
+
+/// What one optimiser step did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StepLog {
+    pub step: usize,
+    pub loss: f64,
+    pub lr: f64,
+    pub window: usize,
+    pub warmup: usize,
+    pub seconds: f64,
+}
+
+/// A training run.
+pub struct Trainer {
+    pub cfg: TrainConfig,
+    pub model: Network,
+    optim: ModuleOptimizer,
+    pub step: usize,
+    pub best_valid: Option<f64>,
+    train: Vec<SceneData>,
+    valid: Vec<SceneData>,
+    device: Device,
+}
+
+/// The autodiff CPU device.
+#[allow(deprecated)]
+pub fn train_device() -> Device {
+    Device::ndarray().autodiff()
+}
+
+fn adam() -> ModuleOptimizer {
+    AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).with_epsilon(1e-6).init()
+}
+
+impl Trainer {
+    /// A fresh run (or, with `resume`, continuing from `out/last.ckpt`).
+    pub fn new(cfg: TrainConfig, resume: bool) -> Result<Self> {
+        let device = train_device();
+        let data = cfg.data.as_ref().context("the config has no [data] section")?;
+        let g = cfg.model.gravity;
+        let train = read_split(&data.dataset, "train", g)?;
+        if train.is_empty() {
+            bail!("{}: the train split is empty", data.dataset.display());
+        }
+        let valid = read_split(&data.dataset, "valid", g).unwrap_or_default();
+        device.seed(cfg.train.seed);
+        let mut model = Network::init(&cfg.model, &device);
+        let mut optim = adam();
+        let mut step = 0;
+        let mut best_valid = None;
+        if resume {
+            let path = cfg.train.out.join("last.ckpt");
+            let ck = checkpoint::load(&path)?;
+            model = ck.model(model)?;
+            optim = ck.optimizer(optim)?;
+            step = ck.meta.step;
+            best_valid = ck.meta.best_valid;
+        }
+        Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device })
+    }
+
+    fn rng(&self, step: usize) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(self.cfg.train.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64)
+    }
+
+    /// One optimiser step.
+    pub fn train_step(&mut self) -> Result<StepLog> {
+        let t0 = Instant::now();
+        let k = self.step;
+        let t = self.cfg.train.clone();
+        let mut rng = self.rng(k);
+        let (len, weights) = window(&t, k);
+        let wmax = warmup_max(&t, k);
+        let lr = learning_rate(&t, k);
+        let inference = self.model.valid();
+        let mut total: Option<Tensor<1>> = None;
+        let mut warm_sum = 0;
+        for _ in 0..t.batch {
+            let si = rng.gen_range(0..self.train.len());
+            let sd = &self.train[si];
+            let frames = sd.frames.len();
+            if frames < len + 1 {
+                bail!("{}: {frames} frames, training needs at least T + 1 = {}", sd.file.display(), len + 1);
+            }
+            let w = rng.gen_range(0..=wmax).min(frames - 1 - len);
+            let start = rng.gen_range(0..=frames - 1 - len - w);
+            let angle = if t.rotate { rng.gen_range(0.0..std::f32::consts::TAU) } else { 0.0 };
+            let scene = rotate_scene(&sd.scene, angle);
+            let rot = |p: &[P3]| rotate_y(p, angle);
+
+            // Warm-up without gradients.
+            let mut pos = rot(&sd.frames[start].pos);
+            let mut vel = rot(&sd.frames[start].vel);
+            let mut warm = 0;
+            let mut last_err = f64::INFINITY;
+            let dev_inner = self.device.clone().inner();
+            while warm < w {
+                let s =
+                    step(&inference, &scene, tensor_points(&pos, &dev_inner), tensor_points(&vel, &dev_inner), warm)
+                        .with_context(|| format!("warm-up of {} at frame {}", sd.name(), start + warm))?;
+                let p = host_points(s.pos);
+                let truth = rot(&sd.frames[start + warm + 1].pos);
+                let err = max_density_deviation(&p, &truth, &scene.boundary, self.cfg.model.radii[0]);
+                pos = p;
+                vel = host_points(s.vel);
+                warm += 1;
+                if err > t.max_density_error && err > last_err {
+                    break;
+                }
+                last_err = err;
+            }
+            warm_sum += warm;
+
+            // Jitter on the input positions.
+            if t.jitter > 0.0 {
+                let normal = Normal::new(0.0f32, t.jitter).expect("positive σ");
+                for p in pos.iter_mut() {
+                    for &a in self.cfg.model.active_axes() {
+                        p[a] += normal.sample(&mut rng);
+                    }
+                }
+            }
+
+            // T frames with gradients, against the frames after the warm-up.
+            let targets = target_frames(start, warm, len);
+            let mut p = tensor_points(&pos, &self.device);
+            let mut v = tensor_points(&vel, &self.device);
+            let mut sample: Option<Tensor<1>> = None;
+            for (j, &f) in targets.iter().enumerate() {
+                let s =
+                    step(&self.model, &scene, p, v, j).with_context(|| format!("step {k}: {} frame {f}", sd.name()))?;
+                let truth = tensor_points(&rot(&sd.frames[f].pos), &self.device);
+                let l = frame_loss(
+                    s.pos.clone(),
+                    truth,
+                    &s.output.fluid_neighbors,
+                    t.loss_factor,
+                    t.neighbor_scale,
+                    t.gamma,
+                )
+                .mul_scalar(weights[j]);
+                sample = Some(match sample {
+                    Some(a) => a + l,
+                    None => l,
+                });
+                p = s.pos;
+                v = s.vel;
+            }
+            let wsum: f64 = weights.iter().sum();
+            let sample = sample.expect("T ≥ 1").div_scalar(wsum);
+            let value = dmcf_core::device::host_f32(sample.clone().detach())[0];
+            if !value.is_finite() {
+                let pred = host_points(p.detach());
+                let particle = first_non_finite(&pred).map(|i| format!("particle {i}")).unwrap_or("no particle".into());
+                bail!("step {k}: non-finite loss on scene {} (start frame {start}, {particle} non-finite)", sd.name());
+            }
+            total = Some(match total {
+                Some(a) => a + sample,
+                None => sample,
+            });
+        }
+        let loss = total.expect("batch ≥ 1").div_scalar(t.batch as f64);
+        let value = dmcf_core::device::host_f32(loss.clone().detach())[0] as f64;
+        let grads = loss.backward();
+        let grads = GradientsParams::from_grads(grads, &self.model);
+        self.model = self.optim.step(lr, self.model.clone(), grads);
+        self.step += 1;
+        Ok(StepLog {
+            step: self.step,
+            loss: value,
+            lr,
+            window: len,
+            warmup: warm_sum / t.batch,
+            seconds: t0.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Mean distance (m) of rollouts of `frames` frames on the valid split.
+    pub fn validate(&self) -> Result<Option<f64>> {
+        if self.valid.is_empty() || self.cfg.train.validate_frames == 0 {
+            return Ok(None);
+        }
+        let net = self.model.valid();
+        let dev = self.device.clone().inner();
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        for sd in &self.valid {
+            let frames = self.cfg.train.validate_frames.min(sd.frames.len() - 1);
+            let mut err = 0.0;
+            rollout(&net, &sd.scene, &sd.frames[0].pos, &sd.frames[0].vel, frames, &dev, |k, p, _, _| {
+                err += mean_distance(p, &sd.frames[k].pos);
+            })
+            .with_context(|| format!("validation rollout of {}", sd.name()))?;
+            sum += err / frames.max(1) as f64;
+            count += 1;
+        }
+        Ok(Some(sum / count as f64))
+    }
+
+    /// Writes `out/last.ckpt` (and `out/best.ckpt` when `best`).
+    pub fn save(&self, best: bool) -> Result<()> {
+        let meta = CheckpointMeta { step: self.step, best_valid: self.best_valid, model: self.cfg.model_table.clone() };
+        let out = &self.cfg.train.out;
+        checkpoint::save(&out.join("last.ckpt"), &meta, &self.model, Some(&self.optim))?;
+        if best {
+            checkpoint::save(&out.join("best.ckpt"), &meta, &self.model, None)?;
+        }
+        Ok(())
+    }
+
+    /// Trains until `train.steps` (or `until`), with progress bar, log and checkpoints.
+    pub fn run(&mut self, until: Option<usize>, show_progress: bool) -> Result<PathBuf> {
+        let end = until.unwrap_or(self.cfg.train.steps).min(self.cfg.train.steps);
+        let out = self.cfg.train.out.clone();
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let log_path = out.join("train.jsonl");
+        let mut log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log_path)
+            .with_context(|| format!("opening {}", log_path.display()))?;
+        let bar =
+            if show_progress { indicatif::ProgressBar::new(end as u64) } else { indicatif::ProgressBar::hidden() };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} ETA {eta}").expect("valid template"),
+        );
+        bar.set_position(self.step as u64);
+        while self.step < end {
+            let s = match self.train_step() {
+                Ok(s) => s,
+                Err(e) => {
+                    bar.abandon();
+                    return Err(e.context(format!(
+                        "training stopped; the last good checkpoint is {}",
+                        out.join("last.ckpt").display()
+                    )));
+                }
+            };
+            bar.set_message(format!("loss {:.4} lr {:.1e} T {} W {}", s.loss, s.lr, s.window, s.warmup));
+            bar.set_position(self.step as u64);
+            let mut rec = serde_json::to_value(&s)?;
+            let last = self.step == end;
+            let mut best = false;
+            if self.cfg.train.validate_every > 0 && (self.step % self.cfg.train.validate_every == 0 || last) {
+                if let Some(v) = self.validate()? {
+                    rec["valid_mean_distance"] = v.into();
+                    if self.best_valid.is_none_or(|b| v < b) {
+                        self.best_valid = Some(v);
+                        best = true;
+                    }
+                }
+            }
+            writeln!(log, "{rec}")?;
+            if self.step % self.cfg.train.checkpoint_every == 0 || last {
+                self.save(best)?;
+            } else if best {
+                checkpoint::save(
+                    &out.join("best.ckpt"),
+                    &CheckpointMeta {
+                        step: self.step,
+                        best_valid: self.best_valid,
+                        model: self.cfg.model_table.clone(),
+                    },
+                    &self.model,
+                    None,
+                )?;
+            }
+        }
+        bar.finish();
+        if !out.join("best.ckpt").exists() {
+            checkpoint::save(
+                &out.join("best.ckpt"),
+                &CheckpointMeta { step: self.step, best_valid: self.best_valid, model: self.cfg.model_table.clone() },
+                &self.model,
+                None,
+            )?;
+        }
+        Ok(out)
+    }
+}
+
+/// Rotation about y (the gravity axis) by `angle` radians.
+pub fn rotate_y(p: &[P3], angle: f32) -> Vec<P3> {
+    if angle == 0.0 {
+        return p.to_vec();
+    }
+    let (s, c) = angle.sin_cos();
+    p.iter().map(|q| [c * q[0] + s * q[2], q[1], -s * q[0] + c * q[2]]).collect()
+}
+
+fn rotate_scene(scene: &Scene, angle: f32) -> Scene {
+    Scene {
+        boundary: rotate_y(&scene.boundary, angle),
+        normals: rotate_y(&scene.normals, angle),
+        gravity: rotate_y(&[scene.gravity], angle)[0],
+    }
+}
