@@ -1,5 +1,7 @@
-//! The `dmcf` binary end to end: `inspect` and `compare` on the reference dataset file, and
-//! clear failures on bad input.
+//! The `dmcf` binary end to end: `inspect` and `compare` on the reference dataset file,
+//! `rollout` with the DLF pretrained config, and clear failures on bad input.
+
+mod common;
 
 use std::process::Command;
 
@@ -48,4 +50,58 @@ fn bad_input_fails_with_a_message() {
     assert!(err.contains("bad.msgpack.zst") && err.contains("zstd"), "{err}");
     let (ok, _, err) = dmcf(&["compare", FILE, "/nonexistent.msgpack.zst"]);
     assert!(!ok && err.contains("/nonexistent.msgpack.zst"), "{err}");
+}
+
+/// `dmcf rollout configs/dlf-pretrained.toml` on a scene in the original format reproduces the
+/// original DLF model's first step (the fixture scene, written as `*.msgpack.zst`).
+#[test]
+fn rollout_with_the_dlf_pretrained_config_reproduces_the_original() {
+    let fx = common::Fixture::open("dlf/scene_small.safetensors");
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene_small_00.msgpack.zst");
+    let pos = fx.points("pos");
+    let n = pos.len();
+    let frame = dmcf_data::Frame {
+        frame_id: 0,
+        scene_id: "scene_small".into(),
+        pos,
+        vel: fx.points("vel"),
+        m: vec![0.125; n],
+        viscosity: vec![0.01; n],
+        grav: None,
+        boundary: Some(dmcf_data::Boundary { pos: fx.points("box"), normals: fx.points("box_normals") }),
+    };
+    dmcf_data::write_frames(&scene, &[frame]).unwrap();
+    let out = tmp.path().join("out");
+    let (ok, stdout, err) = dmcf(&[
+        "rollout",
+        "configs/dlf-pretrained.toml",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--steps",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("2 steps"), "{stdout}");
+    let frames = dmcf_data::read_frames(&out.join("scene_small_00_pred.msgpack.zst")).unwrap();
+    assert_eq!(frames.len(), 3);
+    let want = fx.points("step1_pos");
+    let e =
+        frames[1].pos.iter().zip(&want).flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs())).fold(0.0, f32::max);
+    assert!(e <= 1e-6, "step 1 differs by {e} m");
+}
+
+#[test]
+fn train_config_errors_name_the_key_and_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("bad.toml");
+    std::fs::write(&cfg, "[data]\ndataset = 'x'\n[model]\npreset = 'column1d'\n[train]\nlearning_rate = 1\n").unwrap();
+    let (ok, _, err) = dmcf(&["train", cfg.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("learning_rate") && err.contains("bad.toml"), "{err}");
+    let (ok, _, err) = dmcf(&["train", "configs/quickstart.toml", "--set", "model.radii=[-1.0]"]);
+    assert!(!ok);
+    assert!(err.contains("model.radii") && err.contains("quickstart.toml"), "{err}");
 }

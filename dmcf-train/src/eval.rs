@@ -102,9 +102,18 @@ fn average(ms: &[&FrameMetrics]) -> FrameMetrics {
     }
 }
 
-/// Rollouts on `cfg.eval.split`; writes `eval.json` and a picture of each scene's last frame
-/// into `out_dir`.
+/// Rollouts of `net` on `cfg.eval.split`; writes a picture of each scene's last frame into
+/// `out_dir`.
 pub fn evaluate(cfg: &TrainConfig, net: &Network, out_dir: &Path) -> Result<EvalReport> {
+    evaluate_with(cfg, out_dir, |sd, steps| predict(net, sd, steps))
+}
+
+/// Like [`evaluate`] with any predictor `(scene, steps) → (frames incl. frame 0, s/step)`.
+pub fn evaluate_with(
+    cfg: &TrainConfig,
+    out_dir: &Path,
+    predictor: impl Fn(&SceneData, usize) -> Result<(Vec<Frame>, f64)>,
+) -> Result<EvalReport> {
     let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
     let scenes = read_split(&dataset, &cfg.eval.split, cfg.model.gravity)?;
     if scenes.is_empty() {
@@ -114,7 +123,7 @@ pub fn evaluate(cfg: &TrainConfig, net: &Network, out_dir: &Path) -> Result<Eval
     let mut out = Vec::new();
     for sd in &scenes {
         let steps = cfg.eval.frames.min(sd.frames.len() - 1);
-        let (pred, sps) = predict(net, sd, steps)?;
+        let (pred, sps) = predictor(sd, steps)?;
         let opt = CompareOptions {
             density_radius: cfg.model.radii[0],
             bins: 64,

@@ -4,6 +4,7 @@
 //! `dmcf` command-line tool: `demo`, `generate`, `inspect`, `compare`, `vtk`, `train`, `eval`,
 //! `rollout`.
 
+pub mod baseline;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;

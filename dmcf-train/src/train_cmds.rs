@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use dmcf_data::generate::{generate, GenerateConfig};
 
 use crate::config::TrainConfig;
-use crate::eval::{evaluate, load_network, print_report, rollout_scene};
+use crate::eval::{evaluate, evaluate_with, load_network, print_report, rollout_scene};
 use crate::trainer::Trainer;
 
 /// Options of `dmcf train`.
@@ -37,6 +37,13 @@ pub struct EvalArgs {
     pub json: Option<PathBuf>,
     #[arg(long = "set")]
     pub overrides: Vec<String>,
+    /// Evaluate a baseline instead of a network: `sph` = our reference solver with sub-steps
+    /// of at most `--sph-dt` seconds (needs the dataset's manifest.json).
+    #[arg(long)]
+    pub baseline: Option<String>,
+    /// Largest sub-step of the SPH baseline, seconds (default: one frame).
+    #[arg(long)]
+    pub sph_dt: Option<f64>,
 }
 
 /// Options of `dmcf rollout`.
@@ -119,8 +126,22 @@ pub fn train(args: &TrainArgs) -> Result<()> {
 pub fn eval(args: &EvalArgs) -> Result<()> {
     let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
     ensure_eval_dataset(&cfg)?;
-    let net = load_network(&cfg, args.checkpoint.as_deref())?;
-    let report = evaluate(&cfg, &net, &cfg.train.out.join("eval"))?;
+    let report = match args.baseline.as_deref() {
+        None => {
+            let net = load_network(&cfg, args.checkpoint.as_deref())?;
+            evaluate(&cfg, &net, &cfg.train.out.join("eval"))?
+        }
+        Some("sph") => {
+            let (dataset, _) = cfg.eval_dataset().context("no eval dataset")?;
+            let m = crate::baseline::manifest(&dataset)?;
+            let dt = args.sph_dt.unwrap_or(m.dt);
+            println!("baseline: our SPH solver with sub-steps ≤ {dt} s");
+            evaluate_with(&cfg, &cfg.train.out.join("eval-sph"), |sd, steps| {
+                crate::baseline::sph_rollout(&m, sd, steps, dt)
+            })?
+        }
+        Some(other) => anyhow::bail!("unknown baseline `{other}` (expected sph)"),
+    };
     print_report(&report);
     let json = args.json.clone().unwrap_or_else(|| cfg.train.out.join("eval.json"));
     dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;

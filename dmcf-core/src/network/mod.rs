@@ -86,6 +86,94 @@ mod tests {
         Device::ndarray()
     }
 
+    use crate::graph::StepGraph;
+    use crate::simulator::{host_points, tensor_points};
+    use crate::testing::{rng, uniform};
+    use rand::Rng;
+
+    /// A random liquid blob: `n` fluid particles in a 0.4 m cube, random velocities.
+    fn blob(n: usize, seed: u64) -> (Vec<Point>, Vec<Point>) {
+        let mut r = rng(seed);
+        let pos = uniform(&mut r, n, 3, 0.4);
+        let vel = (0..n).map(|_| [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)]).collect();
+        (pos, vel)
+    }
+
+    fn correction(
+        net: &Network,
+        pos: &[Point],
+        vel: &[Point],
+        wall: &[Point],
+        normals: &[Point],
+    ) -> (Vec<Point>, usize) {
+        let d = dev();
+        let mut g = StepGraph::new(&d);
+        let input = StepInput {
+            pos_star: pos,
+            vel_star: tensor_points(vel, &d),
+            boundary: wall,
+            normals,
+            gravity: net.config.gravity,
+        };
+        let out = net.correction(&input, &mut g).unwrap();
+        (host_points(out.correction), g.num_lists())
+    }
+
+    fn momentum_ratio(dx: &[Point]) -> f64 {
+        (0..3)
+            .map(|c| {
+                let s: f64 = dx.iter().map(|r| r[c] as f64).sum();
+                let a: f64 = dx.iter().map(|r| (r[c] as f64).abs()).sum();
+                s.abs() / a.max(1e-30)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn ascc_network_conserves_momentum_and_nosym_does_not() {
+        let (pos, vel) = blob(300, 1);
+        let d = dev();
+        d.seed(3);
+        let cfg = NetworkConfig::preset(Preset::Liquid3d);
+        let (dx, _) = correction(&Network::init(&cfg, &d), &pos, &vel, &[], &[]);
+        let r = momentum_ratio(&dx);
+        assert!(r < 1e-6, "ASCC network: |Σ Δx| / Σ |Δx| = {r}");
+        let mut nosym = cfg.clone();
+        nosym.variant = Variant::Nosym;
+        let (dx, _) = correction(&Network::init(&nosym, &d), &pos, &vel, &[], &[]);
+        assert!(momentum_ratio(&dx) > 1e-3, "No-Sym has no guarantee (ratio {})", momentum_ratio(&dx));
+    }
+
+    #[test]
+    fn network_is_translation_invariant_and_permutation_equivariant() {
+        let (pos, vel) = blob(250, 2);
+        let wall: Vec<Point> = (0..100).map(|i| [i as f32 * 0.01 - 0.3, -0.05, 0.2]).collect();
+        let normals = vec![[0.0, 1.0, 0.0]; wall.len()];
+        let d = dev();
+        d.seed(4);
+        let net = Network::init(&NetworkConfig::preset(Preset::Liquid3d), &d);
+        let (a, lists) = correction(&net, &pos, &vel, &wall, &normals);
+        // One list per (data set, query set, radius): input stage 2, hierarchy 3×3 level pairs,
+        // ASCC 1; the loss's neighbour count reuses the input stage's list.
+        assert_eq!(lists, 12);
+        let shift = [0.5f32, -0.25, 1.0];
+        let mv =
+            |p: &[Point]| p.iter().map(|q| [q[0] + shift[0], q[1] + shift[1], q[2] + shift[2]]).collect::<Vec<_>>();
+        let (b, _) = correction(&net, &mv(&pos), &vel, &mv(&wall), &normals);
+        let scale = a.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+        let err = a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(err <= 1e-3 * scale, "translation changed Δx by {err} (scale {scale})");
+        let perm: Vec<usize> = (0..pos.len()).rev().collect();
+        let pp: Vec<Point> = perm.iter().map(|&i| pos[i]).collect();
+        let vp: Vec<Point> = perm.iter().map(|&i| vel[i]).collect();
+        let (c, _) = correction(&net, &pp, &vp, &wall, &normals);
+        for (k, &i) in perm.iter().enumerate() {
+            for ax in 0..3 {
+                assert!((c[k][ax] - a[i][ax]).abs() <= 1e-5 * scale, "permutation changed particle {i}");
+            }
+        }
+    }
+
     #[test]
     fn parameter_counts_match_the_references() {
         let count = |p: Preset| Network::init(&NetworkConfig::preset(p), &dev()).num_params();
