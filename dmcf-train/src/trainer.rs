@@ -82,10 +82,21 @@ impl Trainer {
         if resume {
             let path = cfg.train.out.join("last.ckpt");
             let ck = checkpoint::load(&path)?;
+            if ck.meta.model != cfg.model_table {
+                bail!(
+                    "{}: the checkpoint's [model] ({}) differs from the config's ({}); resume needs the same model",
+                    path.display(),
+                    toml::Value::Table(ck.meta.model.clone()),
+                    toml::Value::Table(cfg.model_table.clone())
+                );
+            }
             model = ck.model(model)?;
             optim = ck.optimizer(optim)?;
             step = ck.meta.step;
             best_valid = ck.meta.best_valid;
+        }
+        if !resume {
+            archive_previous_run(&cfg.train.out)?;
         }
         Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device })
     }
@@ -308,6 +319,25 @@ impl Trainer {
         }
         Ok(out)
     }
+}
+
+/// A fresh run in a directory that holds an earlier run moves the earlier run's files into
+/// `previous-N/` (nothing written is lost, and no stale checkpoint is taken for this run's).
+fn archive_previous_run(out: &std::path::Path) -> Result<()> {
+    let names = ["last.ckpt", "best.ckpt", "train.jsonl", "eval.json", "eval"];
+    if !names.iter().any(|n| out.join(n).exists()) {
+        return Ok(());
+    }
+    let dest = (1..).map(|k| out.join(format!("previous-{k}"))).find(|d| !d.exists()).expect("a free name");
+    std::fs::create_dir_all(&dest).with_context(|| format!("creating {}", dest.display()))?;
+    for n in names {
+        let p = out.join(n);
+        if p.exists() {
+            std::fs::rename(&p, dest.join(n)).with_context(|| format!("moving {} to {}", p.display(), dest.display()))?;
+        }
+    }
+    eprintln!("{} held an earlier run: moved to {} (use --resume to continue a run)", out.display(), dest.display());
+    Ok(())
 }
 
 /// Rotation about y (the gravity axis) by `angle` radians.
