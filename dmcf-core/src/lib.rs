@@ -10,6 +10,11 @@
 //! [`cconv::cconv`] / [`ascc::ascc`] (accumulate + GEMM in Burn tensor ops, differentiable on
 //! every backend).
 //!
+//! On top: [`voxel`] resampling, the per-step [`graph::StepGraph`] (lists and stencils shared by
+//! every layer of a step), the [`network::Network`] (the hierarchical ASCC network of DMCF, its
+//! No-Sym ablation and DeepLagrangianFluids' CConv network; presets and weight importers), the
+//! [`integrator`] and the [`simulator`].
+//!
 //! Shapes: positions `[N, 3]` as `[f32; 3]` rows (metres; unused dims 0 for 1D/2D), features
 //! `[N, C]`, kernels `[Kz, Ky, Kx, Cin, Cout]` (Open3D layout).
 
