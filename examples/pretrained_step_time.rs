@@ -17,10 +17,21 @@ use safetensors::SafeTensors;
 
 fn points(st: &SafeTensors, name: &str) -> Vec<[f32; 3]> {
     let t = st.tensor(name).unwrap();
-    t.data().chunks_exact(12).map(|c| std::array::from_fn(|k| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap()))).collect()
+    t.data()
+        .chunks_exact(12)
+        .map(|c| std::array::from_fn(|k| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap())))
+        .collect()
 }
 
-fn run(label: &str, net: &dmcf_core::Network, scene: &Scene, pos: Vec<[f32; 3]>, vel: Vec<[f32; 3]>, want: &[f32], steps: usize) {
+fn run(
+    label: &str,
+    net: &dmcf_core::Network,
+    scene: &Scene,
+    pos: Vec<[f32; 3]>,
+    vel: Vec<[f32; 3]>,
+    want: &[f32],
+    steps: usize,
+) {
     let dev = device(BackendKind::Ndarray).unwrap();
     let n = pos.len();
     let (mut p, mut v) = (tensor_points(&pos, &dev), tensor_points(&vel, &dev));
@@ -31,8 +42,10 @@ fn run(label: &str, net: &dmcf_core::Network, scene: &Scene, pos: Vec<[f32; 3]>,
         let s = step(net, scene, p, v, k).unwrap();
         let got = host_points(s.pos.clone());
         let ms = t0.elapsed().as_secs_f64() * 1e3;
-        let (search, stencils) = (s.output.timings.search.as_secs_f64() * 1e3, s.output.timings.stencils.as_secs_f64() * 1e3);
-        let e = got.iter().flatten().zip(&want[k * n * 3..(k + 1) * n * 3]).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        let (search, stencils) =
+            (s.output.timings.search.as_secs_f64() * 1e3, s.output.timings.stencils.as_secs_f64() * 1e3);
+        let e =
+            got.iter().flatten().zip(&want[k * n * 3..(k + 1) * n * 3]).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         worst = worst.max(e);
         println!("{label} step {}: {ms:.0} ms (search {search:.0}, taps+operators {stencils:.0}), |Δpos| vs original {e:.1e} m", k + 1);
         times.push(ms);

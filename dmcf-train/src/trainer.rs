@@ -333,7 +333,8 @@ fn archive_previous_run(out: &std::path::Path) -> Result<()> {
     for n in names {
         let p = out.join(n);
         if p.exists() {
-            std::fs::rename(&p, dest.join(n)).with_context(|| format!("moving {} to {}", p.display(), dest.display()))?;
+            std::fs::rename(&p, dest.join(n))
+                .with_context(|| format!("moving {} to {}", p.display(), dest.display()))?;
         }
     }
     eprintln!("{} held an earlier run: moved to {} (use --resume to continue a run)", out.display(), dest.display());
@@ -354,5 +355,38 @@ fn rotate_scene(scene: &Scene, angle: f32) -> Scene {
         boundary: rotate_y(&scene.boundary, angle),
         normals: rotate_y(&scene.normals, angle),
         gravity: rotate_y(&[scene.gravity], angle)[0],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fresh_run_moves_the_previous_runs_files_aside() {
+        let d = tempfile::tempdir().unwrap();
+        archive_previous_run(d.path()).unwrap();
+        assert!(!d.path().join("previous-1").exists(), "nothing to move in an empty directory");
+        std::fs::write(d.path().join("last.ckpt"), b"old").unwrap();
+        std::fs::write(d.path().join("train.jsonl"), b"{}").unwrap();
+        archive_previous_run(d.path()).unwrap();
+        assert_eq!(std::fs::read(d.path().join("previous-1/last.ckpt")).unwrap(), b"old");
+        assert!(d.path().join("previous-1/train.jsonl").exists());
+        assert!(!d.path().join("last.ckpt").exists());
+        std::fs::write(d.path().join("best.ckpt"), b"older").unwrap();
+        archive_previous_run(d.path()).unwrap();
+        assert!(d.path().join("previous-2/best.ckpt").exists(), "earlier archives are kept");
+    }
+
+    #[test]
+    fn rotation_about_gravity_keeps_heights_and_distances() {
+        let p = vec![[1.0f32, 2.0, 0.5], [-0.3, 0.1, 0.7]];
+        let q = rotate_y(&p, 1.234);
+        for (a, b) in p.iter().zip(&q) {
+            assert_eq!(a[1], b[1]);
+            assert!(((a[0] * a[0] + a[2] * a[2]) - (b[0] * b[0] + b[2] * b[2])).abs() < 1e-6);
+        }
+        let d = |u: &[f32; 3], v: &[f32; 3]| (0..3).map(|k| (u[k] - v[k]).powi(2)).sum::<f32>();
+        assert!((d(&p[0], &p[1]) - d(&q[0], &q[1])).abs() < 1e-5);
     }
 }

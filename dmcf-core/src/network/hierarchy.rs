@@ -218,10 +218,8 @@ impl HierNet {
             for out_level in 0..cfg.channels[layer].len() {
                 let mut acc: Option<Tensor<2>> = None;
                 for (in_level, x) in activated.iter().enumerate() {
-                    let k = slots
-                        .iter()
-                        .position(|s| *s == super::hierarchy::ConvSlot { layer, out_level, in_level })
-                        .expect("slot exists");
+                    let k =
+                        slots.iter().position(|s| *s == ConvSlot { layer, out_level, in_level }).expect("slot exists");
                     let conv = &self.convs[k];
                     let st = graph.cconv(&conv.config, levels[in_level], levels[out_level])?;
                     let mut y = conv.forward(x.clone(), &st);
