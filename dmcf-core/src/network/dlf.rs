@@ -12,7 +12,7 @@ use crate::cconv::{CConv, CConvConfig};
 use crate::graph::StepGraph;
 use crate::network::config::NetworkConfig;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
-use crate::network::{boundary_feature_tensor, scale_output};
+use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
 
 /// The DLF network's layers.
 #[derive(Module, Debug)]
@@ -24,15 +24,9 @@ pub struct DlfNet {
     pub denses: Vec<Linear>,
 }
 
-/// The CConv settings of every DLF layer.
+/// The CConv settings of every DLF layer (one radius, `radii[0]`).
 pub fn dlf_conv_config(cfg: &NetworkConfig, cin: usize, cout: usize) -> CConvConfig {
-    let mut c = CConvConfig::new(cin, cout, cfg.radii[0]);
-    c.kernel_size = cfg.kernel_size;
-    c.coordinate_mapping = cfg.coordinate_mapping;
-    c.interpolation = cfg.interpolation;
-    c.window = cfg.window;
-    c.ignore_query_point = cfg.fluid_ignore_query_point;
-    c
+    hidden_conv_config(cfg, cin, cout, cfg.radii[0])
 }
 
 impl DlfNet {

@@ -20,7 +20,7 @@ use crate::network::config::{NetworkConfig, Variant};
 use crate::network::dlf::bias_rows;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
 use crate::network::rotation::{rotate_points, rotate_tensor, rotation_to_minus_y};
-use crate::network::{boundary_feature_tensor, scale_output};
+use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
 use crate::voxel::{voxel_sample, VoxelGrid};
 
 /// One hidden CConv: hierarchical layer (1-based), output level, input level.
@@ -64,16 +64,6 @@ fn width(cfg: &NetworkConfig, layer: usize, level: usize) -> usize {
     }
 }
 
-fn conv_config(cfg: &NetworkConfig, cin: usize, cout: usize, radius: f32) -> CConvConfig {
-    let mut c = CConvConfig::new(cin, cout, radius);
-    c.kernel_size = cfg.kernel_size;
-    c.coordinate_mapping = cfg.coordinate_mapping;
-    c.interpolation = cfg.interpolation;
-    c.window = cfg.window;
-    c.ignore_query_point = cfg.fluid_ignore_query_point;
-    c
-}
-
 /// The output layer's ASCC settings.
 pub fn ascc_config(cfg: &NetworkConfig, cin: usize) -> AsccConfig {
     let mut a = AsccConfig::new(cin, cfg.active_axes().len(), cfg.radii[0]);
@@ -86,7 +76,7 @@ pub fn ascc_config(cfg: &NetworkConfig, cin: usize) -> AsccConfig {
 
 /// The No-Sym output layer: a CConv with the ASCC's kernel, window and radius, self excluded.
 fn nosym_config(cfg: &NetworkConfig, cin: usize) -> CConvConfig {
-    let mut c = conv_config(cfg, cin, cfg.active_axes().len(), cfg.radii[0]);
+    let mut c = hidden_conv_config(cfg, cin, cfg.active_axes().len(), cfg.radii[0]);
     c.kernel_size = cfg.output_kernel_size;
     c.window = cfg.output_window;
     c.ignore_query_point = true;
@@ -119,7 +109,8 @@ impl HierNet {
             .iter()
             .map(|s| {
                 let r = cfg.radii[s.in_level.max(s.out_level)];
-                conv_config(cfg, width(cfg, s.layer - 1, s.in_level), width(cfg, s.layer, s.out_level), r).init(device)
+                hidden_conv_config(cfg, width(cfg, s.layer - 1, s.in_level), width(cfg, s.layer, s.out_level), r)
+                    .init(device)
             })
             .collect();
         let denses = dense_slots(cfg)
@@ -130,8 +121,8 @@ impl HierNet {
             .collect();
         let last = *cfg.channels.last().and_then(|l| l.first()).expect("validated");
         HierNet {
-            fluid_conv: conv_config(cfg, cfg.fluid_in_channels(), c0, r0).init(device),
-            obs_conv: conv_config(cfg, cfg.boundary_in_channels(), c0, r0).init(device),
+            fluid_conv: hidden_conv_config(cfg, cfg.fluid_in_channels(), c0, r0).init(device),
+            obs_conv: hidden_conv_config(cfg, cfg.boundary_in_channels(), c0, r0).init(device),
             fluid_dense: LinearConfig::new(cfg.fluid_in_channels(), c0).init(device),
             obs_dense: LinearConfig::new(cfg.boundary_in_channels(), c0).init(device),
             convs,

@@ -50,6 +50,22 @@ impl Network {
     }
 }
 
+/// A hidden CConv of `cfg` (kernel, mapping, interpolation, window, query-point rule).
+pub(crate) fn hidden_conv_config(
+    cfg: &NetworkConfig,
+    cin: usize,
+    cout: usize,
+    radius: f32,
+) -> crate::cconv::CConvConfig {
+    let mut c = crate::cconv::CConvConfig::new(cin, cout, radius);
+    c.kernel_size = cfg.kernel_size;
+    c.coordinate_mapping = cfg.coordinate_mapping;
+    c.interpolation = cfg.interpolation;
+    c.window = cfg.window;
+    c.ignore_query_point = cfg.fluid_ignore_query_point;
+    c
+}
+
 /// `[M, C]` boundary features from the normals `[M, 3]`.
 pub(crate) fn boundary_feature_tensor(cfg: &NetworkConfig, normals: &[Point], device: &Device) -> Tensor<2> {
     let flat: Vec<f32> = normals.iter().flatten().copied().collect();
