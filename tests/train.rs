@@ -1,7 +1,5 @@
 //! The trainer end to end on a tiny generated 1D column dataset: a resumed run continues
-//! bit-for-bit (2 × 50 steps = 100 steps), a blow-up stops with a clear message and keeps the
-//! last good checkpoint, and `dmcf rollout` with the DLF pretrained config reproduces the
-//! original's first step.
+//! bit-for-bit (2 × 50 steps = 100 steps). Alone in its process (see `train_errors.rs`).
 
 use std::path::Path;
 
@@ -86,38 +84,4 @@ fn resumed_training_equals_the_uninterrupted_run() {
     let (pa, pb) = (probe(&a), probe(&b));
     assert!(pa.iter().flatten().zip(pb.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits()));
     assert!(dir.join("b/best.ckpt").exists() && dir.join("b/last.ckpt").exists());
-}
-
-#[test]
-fn a_blow_up_stops_with_the_step_and_keeps_the_last_checkpoint() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path();
-    dataset(dir);
-    let mut t = Trainer::new(config(dir, "c", &["train.lr=1e12", "train.checkpoint_every=1"]), false).unwrap();
-    let err = format!("{:#}", t.run(None, false).unwrap_err());
-    assert!(err.contains("step") && err.contains("non-finite"), "{err}");
-    assert!(err.contains("last good checkpoint"), "{err}");
-    let ck = dmcf_train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap();
-    assert!(ck.meta.step >= 1 && ck.meta.step < 100, "checkpoint of step {}", ck.meta.step);
-}
-
-/// The SPH baseline with the ground truth's own sub-step limit reproduces the ground truth (it
-/// restarts from the stored float32 frame 0), and a coarser step differs.
-#[test]
-fn sph_baseline_with_the_data_step_reproduces_the_data() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path();
-    dataset(dir);
-    let m = dmcf_train::baseline::manifest(&dir.join("ds")).unwrap();
-    let file = &dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0];
-    let sd = dmcf_train::dataset::SceneData::read(file, [0.0, -10.0, 0.0]).unwrap();
-    let fine = m.config.family.scene(m.seed, 0).solver.max_dt();
-    let err = |dt: f64| {
-        let (frames, _) = dmcf_train::baseline::sph_rollout(&m, &sd, 20, dt).unwrap();
-        assert_eq!(frames.len(), 21);
-        frames[20].pos.iter().zip(&sd.frames[20].pos).map(|(a, b)| (a[1] - b[1]).abs()).fold(0.0f32, f32::max)
-    };
-    let (e_fine, e_coarse) = (err(fine), err(0.0025));
-    assert!(e_fine < 1e-5, "same step: {e_fine} m");
-    assert!(e_coarse > e_fine, "a coarser step should differ more ({e_coarse} vs {e_fine})");
 }

@@ -74,8 +74,7 @@ impl Trainer {
             bail!("{}: the train split is empty", data.dataset.display());
         }
         let valid = read_split(&data.dataset, "valid", g).unwrap_or_default();
-        device.seed(cfg.train.seed);
-        let mut model = Network::init(&cfg.model, &device);
+        let mut model = Network::init_seeded(&cfg.model, &device, cfg.train.seed);
         let mut optim = adam();
         let mut step = 0;
         let mut best_valid = None;

@@ -29,10 +29,27 @@ pub struct Network {
     pub config: NetworkConfig,
 }
 
+/// Burn's random generator is one per device and process: initialisations hold this lock so
+/// that a seeded one is not interleaved with another thread's draws.
+static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 impl Network {
     /// A randomly initialised network (CConv kernels U(−0.05, 0.05), zero biases; Burn's
-    /// default initialisation for the denses).
+    /// default initialisation for the denses), from the device's random generator.
     pub fn init(config: &NetworkConfig, device: &Device) -> Self {
+        let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        Self::init_unlocked(config, device)
+    }
+
+    /// [`Network::init`] with the device's generator seeded with `seed` first: the same seed
+    /// gives the same weights, whatever other threads initialise meanwhile.
+    pub fn init_seeded(config: &NetworkConfig, device: &Device, seed: u64) -> Self {
+        let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        device.seed(seed);
+        Self::init_unlocked(config, device)
+    }
+
+    fn init_unlocked(config: &NetworkConfig, device: &Device) -> Self {
         let (dlf, hier) = match config.variant {
             Variant::Cconv => (Some(DlfNet::init(config, device)), None),
             Variant::Ascc | Variant::Nosym => (None, Some(HierNet::init(config, device))),

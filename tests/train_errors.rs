@@ -1,0 +1,70 @@
+//! The trainer's failure path and the SPH baseline on a tiny generated 1D column dataset (a
+//! separate process from `train.rs`: Burn's random generator is per process, and the resume
+//! test must not share it with another trainer running at the same time).
+
+use std::path::Path;
+
+use dmcf_data::generate::{generate, GenerateConfig};
+use dmcf_train::config::TrainConfig;
+use dmcf_train::trainer::Trainer;
+
+fn dataset(dir: &Path) {
+    let gen = dir.join("gen.toml");
+    std::fs::write(
+        &gen,
+        "[dataset]\nout = 'ds'\nframes = 24\nsplits = { train = 3, valid = 1, test = 1 }\n\
+         [column1d]\nmin_particles = 2\nmax_particles = 8\n",
+    )
+    .unwrap();
+    generate(&GenerateConfig::from_file(&gen).unwrap(), false).unwrap();
+}
+
+fn config(dir: &Path, out: &str, overrides: &[&str]) -> TrainConfig {
+    let path = dir.join(format!("{out}.toml"));
+    std::fs::write(
+        &path,
+        format!(
+            "[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nsteps = 100\nbatch = 2\n\
+             lr_halve_at = [60]\nwindows = [2, 3]\nwindow_bounds = [30]\nwindow_blend = 10\n\
+             warmup_max = [0, 3]\nwarmup_bounds = [40]\ncheckpoint_every = 25\nvalidate_every = 25\n\
+             validate_frames = 5\nout = '{out}'\n[eval]\nframes = 10\n"
+        ),
+    )
+    .unwrap();
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    TrainConfig::from_file(&path, &overrides).unwrap()
+}
+
+#[test]
+fn a_blow_up_stops_with_the_step_and_keeps_the_last_checkpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let mut t = Trainer::new(config(dir, "c", &["train.lr=1e12", "train.checkpoint_every=1"]), false).unwrap();
+    let err = format!("{:#}", t.run(None, false).unwrap_err());
+    assert!(err.contains("step") && err.contains("non-finite"), "{err}");
+    assert!(err.contains("last good checkpoint"), "{err}");
+    let ck = dmcf_train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap();
+    assert!(ck.meta.step >= 1 && ck.meta.step < 100, "checkpoint of step {}", ck.meta.step);
+}
+
+/// The SPH baseline with the ground truth's own sub-step limit reproduces the ground truth (it
+/// restarts from the stored float32 frame 0), and a coarser step differs.
+#[test]
+fn sph_baseline_with_the_data_step_reproduces_the_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let m = dmcf_train::baseline::manifest(&dir.join("ds")).unwrap();
+    let file = &dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0];
+    let sd = dmcf_train::dataset::SceneData::read(file, [0.0, -10.0, 0.0]).unwrap();
+    let fine = m.config.family.scene(m.seed, 0).solver.max_dt();
+    let err = |dt: f64| {
+        let (frames, _) = dmcf_train::baseline::sph_rollout(&m, &sd, 20, dt).unwrap();
+        assert_eq!(frames.len(), 21);
+        frames[20].pos.iter().zip(&sd.frames[20].pos).map(|(a, b)| (a[1] - b[1]).abs()).fold(0.0f32, f32::max)
+    };
+    let (e_fine, e_coarse) = (err(fine), err(0.0025));
+    assert!(e_fine < 1e-5, "same step: {e_fine} m");
+    assert!(e_coarse > e_fine, "a coarser step should differ more ({e_coarse} vs {e_fine})");
+}
