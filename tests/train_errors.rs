@@ -2,38 +2,10 @@
 //! separate process from `train.rs`: Burn's random generator is per process, and the resume
 //! test must not share it with another trainer running at the same time).
 
-use std::path::Path;
+mod common;
 
-use dmcf_data::generate::{generate, GenerateConfig};
-use dmcf_train::config::TrainConfig;
+use common::train_data::{config, dataset};
 use dmcf_train::trainer::Trainer;
-
-fn dataset(dir: &Path) {
-    let gen = dir.join("gen.toml");
-    std::fs::write(
-        &gen,
-        "[dataset]\nout = 'ds'\nframes = 24\nsplits = { train = 3, valid = 1, test = 1 }\n\
-         [column1d]\nmin_particles = 2\nmax_particles = 8\n",
-    )
-    .unwrap();
-    generate(&GenerateConfig::from_file(&gen).unwrap(), false).unwrap();
-}
-
-fn config(dir: &Path, out: &str, overrides: &[&str]) -> TrainConfig {
-    let path = dir.join(format!("{out}.toml"));
-    std::fs::write(
-        &path,
-        format!(
-            "[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nsteps = 100\nbatch = 2\n\
-             lr_halve_at = [60]\nwindows = [2, 3]\nwindow_bounds = [30]\nwindow_blend = 10\n\
-             warmup_max = [0, 3]\nwarmup_bounds = [40]\ncheckpoint_every = 25\nvalidate_every = 25\n\
-             validate_frames = 5\nout = '{out}'\n[eval]\nframes = 10\n"
-        ),
-    )
-    .unwrap();
-    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    TrainConfig::from_file(&path, &overrides).unwrap()
-}
 
 #[test]
 fn a_blow_up_stops_with_the_step_and_keeps_the_last_checkpoint() {

@@ -1,6 +1,8 @@
 //! Helpers shared by the workspace-level integration tests.
 #![allow(dead_code)]
 
+pub mod train_data;
+
 use std::path::{Path, PathBuf};
 
 use safetensors::{Dtype, SafeTensors};
