@@ -13,6 +13,7 @@ pub mod io;
 pub mod metrics;
 pub mod scenes;
 pub mod sph;
+pub mod stability;
 pub mod summary;
 pub mod vtk;
 

@@ -29,6 +29,9 @@ pub enum Command {
     Eval(crate::train_cmds::EvalArgs),
     /// Roll out one scene file with a model; writes the frames as `*.msgpack.zst`.
     Rollout(crate::train_cmds::RolloutArgs),
+    /// Stress-test a model's numerical stability (long rollouts, perturbations, extreme and
+    /// adversarial scenes); exits non-zero when a case breaks its bound.
+    Stress(crate::stress::StressArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -43,5 +46,6 @@ pub fn main() -> Result<()> {
         Command::Train(args) => crate::train_cmds::train(&args),
         Command::Eval(args) => crate::train_cmds::eval(&args),
         Command::Rollout(args) => crate::train_cmds::rollout(&args),
+        Command::Stress(args) => crate::stress::stress_cmd(&args),
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! The trainer (unrolled-rollout loss, warm-up schedule, checkpoints; method.md §6) and the
 //! `dmcf` command-line tool: `demo`, `generate`, `inspect`, `compare`, `vtk`, `train`, `eval`,
-//! `rollout`.
+//! `rollout`, `stress`.
 
 pub mod baseline;
 pub mod checkpoint;
@@ -15,5 +15,6 @@ pub mod eval;
 pub mod loss;
 pub mod picture;
 pub mod schedule;
+pub mod stress;
 pub mod train_cmds;
 pub mod trainer;

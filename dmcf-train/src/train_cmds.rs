@@ -92,7 +92,7 @@ fn ensure_dataset(cfg: &TrainConfig) -> Result<()> {
     ensure_eval_dataset(cfg)
 }
 
-fn ensure_eval_dataset(cfg: &TrainConfig) -> Result<()> {
+pub(crate) fn ensure_eval_dataset(cfg: &TrainConfig) -> Result<()> {
     let (d, g) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
     ensure(&d, g.as_deref(), &cfg.eval.split)
 }

@@ -1,0 +1,128 @@
+//! `dmcf stress`: the suite's bounds hold on the reference solver's own data, an untrained
+//! network breaks them (it lets the fluid fall through the floor) and the command says so with
+//! the bound and a non-zero exit, and adversarial scenes give defined results, never a panic.
+
+mod common;
+
+use std::process::Command;
+
+use common::train_data::{config, dataset};
+use dmcf_core::Network;
+use dmcf_data::generate::{generate, GenerateConfig};
+use dmcf_data::stability::{energy_budget, extent_along, kinetic_energy, total_mass, Walls};
+use dmcf_train::dataset::{split_files, SceneData};
+use dmcf_train::stress::{stress, StressArgs};
+
+fn args(config: &std::path::Path, cases: &[&str]) -> StressArgs {
+    StressArgs {
+        config: config.to_path_buf(),
+        checkpoint: None,
+        scene: None,
+        frames: Some(60),
+        short_frames: 20,
+        cases: cases.iter().map(|s| s.to_string()).collect(),
+        seed: 0,
+        json: None,
+        out: None,
+        overrides: Vec::new(),
+    }
+}
+
+/// Ground truth of a 2D obstacle scene (walls, obstacles, tilted gravity): no particle escapes
+/// or tunnels in any frame, and the kinetic energy stays within the budget — the bounds
+/// `dmcf stress` applies do not flag the reference physics.
+#[test]
+fn reference_data_meets_the_stability_bounds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gen = tmp.path().join("gen.toml");
+    std::fs::write(
+        &gen,
+        "[dataset]\nout = 'ds'\nframes = 120\nsplits = { test = 2 }\n\
+         [obstacles2d]\nspacing = 0.01\nbox_size = 0.3\nmax_obstacles = 2\n",
+    )
+    .unwrap();
+    generate(&GenerateConfig::from_file(&gen).unwrap(), false).unwrap();
+    for file in split_files(&tmp.path().join("ds"), "test").unwrap() {
+        let sd = SceneData::read(&file, [0.0, -9.81, 0.0]).unwrap();
+        let f0 = &sd.frames[0];
+        let walls = Walls::new(&sd.scene.boundary, &sd.scene.normals).include(&f0.pos);
+        assert!(!walls.is_empty());
+        let g = sd.scene.gravity;
+        let gn = g.iter().map(|c| c * c).sum::<f32>().sqrt();
+        let up = g.map(|c| -c / gn);
+        let (ke0, mass) = (kinetic_energy(&f0.vel, &f0.m), total_mass(&f0.m));
+        let drop = extent_along(walls.bbox.unwrap(), g);
+        for (k, f) in sd.frames.iter().enumerate() {
+            assert_eq!(walls.escaped(&f.pos, 0.01, up), 0, "{}: frame {k}", file.display());
+            assert_eq!(walls.tunnelled(&f.pos, 0.01, 0.01), 0, "{}: frame {k}", file.display());
+            let budget = energy_budget(ke0, mass, g, k as f64 * 0.0025, 0.0, Some(drop), 0.0);
+            assert!(kinetic_energy(&f.vel, &f.m) <= budget, "{}: frame {k}", file.display());
+        }
+    }
+}
+
+#[test]
+fn an_untrained_network_breaks_the_bounds_and_adversarial_scenes_are_defined() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let cfg = config(dir, "c", &[]);
+    #[allow(deprecated)]
+    let dev = burn::tensor::Device::ndarray();
+    let net = Network::init_seeded(&cfg.model, &dev, 0);
+    let file = &split_files(&dir.join("ds"), "test").unwrap()[0];
+    let scene = SceneData::read(file, cfg.model.gravity).unwrap();
+    let cases = ["long", "tiled-x10", "gravity-rotated", "coincident", "single", "empty"];
+    let report = stress(&net, &cfg, &scene, &args(&dir.join("c.toml"), &cases), &dir.join("pics")).unwrap();
+    let names: Vec<&str> = report.cases.iter().map(|c| c.case.as_str()).collect();
+    assert_eq!(names, cases);
+    let case = |n: &str| report.cases.iter().find(|c| c.case == n).unwrap();
+    // Δx ≈ 0: the column falls through its two-particle floor.
+    let long = case("long");
+    assert!(!long.passed() && long.max_escaped + long.max_tunnelled > 0, "{long:?}");
+    assert!(long.failures.iter().any(|f| f.contains("tunnelled particles > 0")), "{:?}", long.failures);
+    assert!(dir.join("pics/long.png").exists());
+    assert_eq!(case("tiled-x10").particles, 10 * long.particles);
+    assert!(case("gravity-rotated").skipped.is_some(), "1D has one gravity direction");
+    for n in ["coincident", "single", "empty"] {
+        let c = case(n);
+        assert!(c.adversarial && c.passed(), "{n}: {c:?}");
+    }
+    assert!(case("empty").error.as_deref().unwrap_or("").contains("no fluid particles"));
+    assert_eq!(case("single").frames_done, 20);
+}
+
+#[test]
+fn the_command_prints_the_broken_bound_and_exits_non_zero() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let cfg = config(dir, "c", &[]);
+    #[allow(deprecated)]
+    let dev = burn::tensor::Device::ndarray();
+    let net = Network::init_seeded(&cfg.model, &dev, 0);
+    let ck = dir.join("random.ckpt");
+    let meta = dmcf_train::checkpoint::CheckpointMeta { step: 0, best_valid: None, model: toml::Table::new() };
+    dmcf_train::checkpoint::save(&ck, &meta, &net, None).unwrap();
+    let json = dir.join("stress.json");
+    let run = |cases: &str| {
+        Command::new(env!("CARGO_BIN_EXE_dmcf"))
+            .args(["stress", "c.toml", "--checkpoint", "random.ckpt", "--frames", "60", "--short-frames", "10"])
+            .args(["--cases", cases, "--json", json.to_str().unwrap()])
+            .current_dir(dir)
+            .output()
+            .unwrap()
+    };
+    let out = run("long,empty");
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(!out.status.success(), "{stdout}");
+    assert!(stdout.contains("bound broken") && stdout.contains("> 0"), "{stdout}");
+    assert!(stderr.contains("1 of 2 cases broke a bound: long"), "{stderr}");
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(report["cases"].as_array().unwrap().len(), 2);
+    // Only defined-result cases: success.
+    let out = run("single,empty");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+    let out = run("sideways");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown case `sideways`"));
+}
