@@ -9,7 +9,7 @@ use burn::tensor::{DType, Device};
 
 use crate::ascc::AsccConfig;
 use crate::cconv::CConvConfig;
-use crate::neighbors::{fixed_radius_search, NeighborError, NeighborList, Point};
+use crate::neighbors::{fixed_radius_search_in, NeighborError, NeighborList, Point};
 use crate::stencil::{DeviceStencil, Stencil};
 
 /// Key of a neighbour list: data set, query set, radius bits, ignore_query_point.
@@ -29,6 +29,8 @@ pub struct StepGraph {
     lists: HashMap<ListKey, Arc<NeighborList>>,
     stencils: HashMap<String, Arc<DeviceStencil>>,
     pub timings: GraphTimings,
+    /// Search without the axes all points agree on (see [`fixed_radius_search_in`]).
+    pub reduce_flat_axes: bool,
 }
 
 impl StepGraph {
@@ -39,6 +41,7 @@ impl StepGraph {
             lists: HashMap::new(),
             stencils: HashMap::new(),
             timings: GraphTimings::default(),
+            reduce_flat_axes: true,
         }
     }
 
@@ -75,7 +78,13 @@ impl StepGraph {
             return Ok(nl.clone());
         }
         let t0 = Instant::now();
-        let nl = Arc::new(fixed_radius_search(&self.sets[data], &self.sets[queries], radius, ignore_query_point)?);
+        let nl = Arc::new(fixed_radius_search_in(
+            &self.sets[data],
+            &self.sets[queries],
+            radius,
+            ignore_query_point,
+            self.reduce_flat_axes,
+        )?);
         self.timings.search += t0.elapsed();
         self.lists.insert(key, nl.clone());
         Ok(nl)

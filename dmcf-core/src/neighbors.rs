@@ -1,8 +1,9 @@
 //! Fixed-radius neighbour search (method.md §2).
 //!
 //! Positions are `[N, 3]` rows (`[f32; 3]`, metres). A 1D or 2D problem leaves the unused
-//! coordinates at exactly 0: the search is the same 3D search, and the kernels of the layers
-//! simply have size 1 along the unused axes. This keeps one code path for every dimension.
+//! coordinates at exactly 0: the layers' kernels have size 1 along the unused axes, and the
+//! search leaves axes on which all points agree out of its k-d tree (same result, less work).
+//! This keeps one code path for every dimension.
 //!
 //! The result is a compact CSR structure ([`NeighborList`]) that every layer using the same
 //! (data set, query set, radius) shares: offsets per query, neighbour indices, relative
@@ -110,6 +111,45 @@ fn check_inputs(data: &[Point], queries: &[Point], radius: f32) -> Result<(), Ne
     check_finite("query", queries)
 }
 
+/// Axes on which every point of `data` and `queries` has exactly the same coordinate (a 1D
+/// or 2D problem's unused axes): they add exactly 0 to every distance.
+pub fn flat_axes(data: &[Point], queries: &[Point]) -> [bool; 3] {
+    let mut all = data.iter().chain(queries);
+    let Some(first) = all.next() else { return [true; 3] };
+    let mut flat = [true; 3];
+    for p in all {
+        for a in 0..3 {
+            flat[a] &= p[a] == first[a];
+        }
+    }
+    flat
+}
+
+/// Candidates within `r2_wide` of every query from a k-d tree over the `K` axes `axes` only.
+fn tree_candidates<const K: usize>(
+    data: &[Point],
+    queries: &[Point],
+    axes: [usize; K],
+    r2_wide: f32,
+) -> Result<Vec<Vec<u32>>, NeighborError> {
+    let project = |p: &Point| -> [f32; K] { axes.map(|a| p[a]) };
+    let pts: Vec<[f32; K]> = data.iter().map(project).collect();
+    let tree: ImmutableKdTree<f32, K> =
+        ImmutableKdTree::new_from_slice(&pts).map_err(|e| NeighborError::Tree(format!("{e:?}")))?;
+    Ok(queries
+        .par_iter()
+        .map(|x| {
+            tree.query(&project(x))
+                .within::<SquaredEuclidean<f32>>(r2_wide)
+                .unsorted()
+                .execute()
+                .into_iter()
+                .map(|n| n.item)
+                .collect()
+        })
+        .collect())
+}
+
 /// Fixed-radius search of `data` around every point of `queries`.
 ///
 /// A k-d tree over `data` is queried in parallel over queries with a radius inflated by a few
@@ -117,29 +157,47 @@ fn check_inputs(data: &[Point], queries: &[Point], radius: f32) -> Result<(), Ne
 /// ties at exactly R are decided by the same arithmetic the layers use (and symmetric:
 /// `j ∈ N(i) ⇔ i ∈ N(j)` when data = queries). With `ignore_query_point`, every data point whose
 /// coordinates equal the query's exactly is dropped (not only the point with the same index).
+/// Axes that are flat in both sets ([`flat_axes`]) are left out of the tree: a 1D or 2D scene
+/// is searched in 1D or 2D, with the identical result.
 pub fn fixed_radius_search(
     data: &[Point],
     queries: &[Point],
     radius: f32,
     ignore_query_point: bool,
 ) -> Result<NeighborList, NeighborError> {
+    fixed_radius_search_in(data, queries, radius, ignore_query_point, true)
+}
+
+/// [`fixed_radius_search`], with the flat-axis reduction on or off (`reduce_flat_axes`).
+pub fn fixed_radius_search_in(
+    data: &[Point],
+    queries: &[Point],
+    radius: f32,
+    ignore_query_point: bool,
+    reduce_flat_axes: bool,
+) -> Result<NeighborList, NeighborError> {
     check_inputs(data, queries, radius)?;
     let r2 = radius * radius;
     let per_query: Vec<Vec<u32>> = if data.is_empty() {
         vec![Vec::new(); queries.len()]
     } else {
-        let tree: ImmutableKdTree<f32, 3> =
-            ImmutableKdTree::new_from_slice(data).map_err(|e| NeighborError::Tree(format!("{e:?}")))?;
         // The tree computes distances its own way; widen its radius so that no point our exact
         // test accepts is missed, then filter exactly below.
         let r2_wide = r2 * (1.0 + 1e-5) + f32::MIN_POSITIVE;
-        queries
-            .par_iter()
-            .map(|x| {
-                let found = tree.query(x).within::<SquaredEuclidean<f32>>(r2_wide).unsorted().execute();
+        let flat = if reduce_flat_axes { flat_axes(data, queries) } else { [false; 3] };
+        let axes: Vec<usize> = (0..3).filter(|&a| !flat[a]).collect();
+        let candidates = match axes[..] {
+            [] => vec![(0..data.len() as u32).collect(); queries.len()],
+            [a] => tree_candidates(data, queries, [a], r2_wide)?,
+            [a, b] => tree_candidates(data, queries, [a, b], r2_wide)?,
+            _ => tree_candidates(data, queries, [0, 1, 2], r2_wide)?,
+        };
+        candidates
+            .into_par_iter()
+            .zip(queries.par_iter())
+            .map(|(found, x)| {
                 let mut keep: Vec<u32> = found
                     .into_iter()
-                    .map(|n| n.item)
                     .filter(|&j| {
                         let p = &data[j as usize];
                         if ignore_query_point && p == x {
@@ -234,6 +292,36 @@ mod tests {
                 assert_eq!(a, b, "n={n} m={m} dims={dims} ignore={ignore}");
             }
         }
+    }
+
+    /// The flat-axis skip: 1D, 2D (also on a constant non-zero plane) and single-point sets
+    /// give exactly the lists of the full 3D search.
+    #[test]
+    fn flat_axes_are_searched_in_fewer_dimensions_with_the_same_result() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for dims in [1, 2] {
+            let mut data = random_points(&mut rng, 400, dims, 1.0);
+            let mut queries = random_points(&mut rng, 300, dims, 1.0);
+            for p in data.iter_mut().chain(queries.iter_mut()) {
+                p[2] = 0.3;
+            }
+            let flat = flat_axes(&data, &queries);
+            assert_eq!(flat, [false, dims < 2, true]);
+            for ignore in [false, true] {
+                let reduced = fixed_radius_search_in(&data, &queries, 0.1, ignore, true).unwrap();
+                let full = fixed_radius_search_in(&data, &queries, 0.1, ignore, false).unwrap();
+                assert_eq!(reduced, full, "dims {dims}");
+                assert!(reduced.num_edges() > 0);
+            }
+        }
+        let one = [[0.5, 0.5, 0.5]];
+        assert_eq!(flat_axes(&one, &one), [true; 3]);
+        assert_eq!(
+            fixed_radius_search_in(&one, &one, 0.1, false, true).unwrap(),
+            fixed_radius_search_in(&one, &one, 0.1, false, false).unwrap()
+        );
+        // A query off the data's plane is not flat on that axis.
+        assert_eq!(flat_axes(&[[0.0; 3]], &[[0.0, 0.0, 1.0]]), [true, true, false]);
     }
 
     #[test]

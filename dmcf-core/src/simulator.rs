@@ -39,6 +39,10 @@ pub struct Step {
     /// Host copy of the predicted positions x*.
     pub pos_star: Vec<Point>,
     pub output: StepOutput,
+    /// Time in the predictor and the velocity update.
+    pub integrate: std::time::Duration,
+    /// Time copying x* to the host.
+    pub host: std::time::Duration,
 }
 
 /// Host rows of a `[N, 3]` tensor.
@@ -61,8 +65,12 @@ pub fn first_non_finite(p: &[Point]) -> Option<usize> {
 pub fn step(network: &Network, scene: &Scene, pos: Tensor<2>, vel: Tensor<2>, step: usize) -> Result<Step, SimError> {
     let cfg = &network.config;
     let device = pos.device();
+    let t0 = std::time::Instant::now();
     let (pos_star_t, vel_star) = cfg.integrator.predict(pos.clone(), vel, cfg.dt, scene.gravity);
+    let t1 = std::time::Instant::now();
     let pos_star = host_points(pos_star_t.clone().detach());
+    let host = t1.elapsed();
+    let mut integrate = t1 - t0;
     if let Some(i) = first_non_finite(&pos_star) {
         return Err(SimError::NonFinite { step, particle: i, field: "predicted position", value: pos_star[i] });
     }
@@ -75,16 +83,29 @@ pub fn step(network: &Network, scene: &Scene, pos: Tensor<2>, vel: Tensor<2>, st
         gravity: scene.gravity,
     };
     let output = network.correction(&input, &mut graph).map_err(|source| SimError::Network { step, source })?;
+    let t2 = std::time::Instant::now();
     let (pos, vel) = correct(pos, pos_star_t, output.correction.clone(), cfg.dt);
-    Ok(Step { pos, vel, pos_star, output })
+    integrate += t2.elapsed();
+    Ok(Step { pos, vel, pos_star, output, integrate, host })
 }
 
-/// Per-step timings of a rollout, seconds.
+/// Per-step timings of a rollout, seconds: neighbour search, stencils (per-edge kernel taps),
+/// predictor + velocity update, host copies of the state, and the whole step. The network's
+/// own time is `total − search − stencils − integrate − host`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StepTimes {
     pub search: f64,
     pub stencils: f64,
+    pub integrate: f64,
+    pub host: f64,
     pub total: f64,
+}
+
+impl StepTimes {
+    /// The network's layers (everything but search, stencils, integration and host copies).
+    pub fn network(&self) -> f64 {
+        (self.total - self.search - self.stencils - self.integrate - self.host).max(0.0)
+    }
 }
 
 /// Steps a scene for `frames` frames without gradients, calling `each(k, pos, vel)` after step
@@ -104,12 +125,16 @@ pub fn rollout(
     for k in 0..frames {
         let t0 = std::time::Instant::now();
         let s = step(network, scene, pos, vel, k)?;
+        let th = std::time::Instant::now();
         let p = host_points(s.pos.clone());
         let v = host_points(s.vel.clone());
+        let host = s.host + th.elapsed();
         let GraphTimings { search, stencils } = s.output.timings;
         times.push(StepTimes {
             search: search.as_secs_f64(),
             stencils: stencils.as_secs_f64(),
+            integrate: s.integrate.as_secs_f64(),
+            host: host.as_secs_f64(),
             total: t0.elapsed().as_secs_f64(),
         });
         if let Some(i) = first_non_finite(&p) {

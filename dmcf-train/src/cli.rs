@@ -32,6 +32,9 @@ pub enum Command {
     /// Stress-test a model's numerical stability (long rollouts, perturbations, extreme and
     /// adversarial scenes); exits non-zero when a case breaks its bound.
     Stress(crate::stress::StressArgs),
+    /// Run time against error: our SPH at several steps and each network, vs a fine SPH
+    /// reference, on one scene; table, CSV/JSON and a Pareto plot.
+    Bench(crate::bench::BenchArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -47,5 +50,6 @@ pub fn main() -> Result<()> {
         Command::Eval(args) => crate::train_cmds::eval(&args),
         Command::Rollout(args) => crate::train_cmds::rollout(&args),
         Command::Stress(args) => crate::stress::stress_cmd(&args),
+        Command::Bench(args) => crate::bench::bench_cmd(&args),
     }
 }

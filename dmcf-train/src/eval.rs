@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use dmcf_core::network::import::{import_dlf, import_dmcf};
-use dmcf_core::simulator::rollout;
+use dmcf_core::simulator::{rollout, StepTimes};
 use dmcf_core::Network;
 use dmcf_data::compare::{compare, CompareOptions, FrameMetrics};
 use dmcf_data::{write_frames, Frame};
@@ -44,10 +44,16 @@ pub fn load_network(cfg: &TrainConfig, ckpt: Option<&Path>) -> Result<Network> {
 
 /// The predicted frames of a rollout from frame 0 of `sd` (frame 0 = the initial state).
 pub fn predict(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec<Frame>, f64)> {
+    let t0 = std::time::Instant::now();
+    let (frames, _) = predict_timed(net, sd, steps)?;
+    Ok((frames, t0.elapsed().as_secs_f64() / steps.max(1) as f64))
+}
+
+/// [`predict`] with the timings of every step.
+pub fn predict_timed(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec<Frame>, Vec<StepTimes>)> {
     let f0 = &sd.frames[0];
     let mut frames = vec![f0.clone()];
-    let t0 = std::time::Instant::now();
-    rollout(net, &sd.scene, &f0.pos, &f0.vel, steps, &eval_device(), |k, p, v, _| {
+    let times = rollout(net, &sd.scene, &f0.pos, &f0.vel, steps, &eval_device(), |k, p, v, _| {
         frames.push(Frame {
             frame_id: f0.frame_id + k as i64,
             scene_id: f0.scene_id.clone(),
@@ -60,7 +66,7 @@ pub fn predict(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec<Frame
         })
     })
     .with_context(|| format!("rollout of {}", sd.file.display()))?;
-    Ok((frames, t0.elapsed().as_secs_f64() / steps.max(1) as f64))
+    Ok((frames, times))
 }
 
 /// Per-scene result of `dmcf eval`.

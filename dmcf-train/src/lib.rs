@@ -2,9 +2,10 @@
 //!
 //! The trainer (unrolled-rollout loss, warm-up schedule, checkpoints; method.md §6) and the
 //! `dmcf` command-line tool: `demo`, `generate`, `inspect`, `compare`, `vtk`, `train`, `eval`,
-//! `rollout`, `stress`.
+//! `rollout`, `stress`, `bench`.
 
 pub mod baseline;
+pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
@@ -14,6 +15,7 @@ pub mod demo;
 pub mod eval;
 pub mod loss;
 pub mod picture;
+pub mod plot;
 pub mod schedule;
 pub mod stress;
 pub mod train_cmds;

@@ -12,6 +12,7 @@ use crate::cconv::{CConv, CConvConfig};
 use crate::graph::StepGraph;
 use crate::network::config::NetworkConfig;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
+use crate::network::skips::Skips;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
 
 /// The DLF network's layers.
@@ -56,6 +57,7 @@ impl DlfNet {
     pub fn forward(
         &self,
         cfg: &NetworkConfig,
+        skips: &Skips,
         input: &StepInput,
         graph: &mut StepGraph,
     ) -> Result<StepOutput, NetworkError> {
@@ -67,7 +69,7 @@ impl DlfNet {
         let feats = with_ones(input.vel_star.clone());
 
         let st_fluid = graph.cconv(&self.conv0_fluid.config, fluid, fluid)?;
-        let obstacle = if input.boundary.is_empty() {
+        let obstacle = if input.boundary.is_empty() && skips.empty_boundary {
             // A sum over no neighbours: the bias alone.
             bias_rows(&self.conv0_obstacle, n, &device)
         } else {

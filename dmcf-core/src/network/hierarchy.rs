@@ -20,6 +20,7 @@ use crate::network::config::{NetworkConfig, Variant};
 use crate::network::dlf::bias_rows;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
 use crate::network::rotation::{rotate_points, rotate_tensor, rotation_to_minus_y};
+use crate::network::skips::Skips;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
 use crate::voxel::{voxel_sample, VoxelGrid};
 
@@ -136,6 +137,7 @@ impl HierNet {
     pub fn forward(
         &self,
         cfg: &NetworkConfig,
+        skips: &Skips,
         input: &StepInput,
         graph: &mut StepGraph,
     ) -> Result<StepOutput, NetworkError> {
@@ -144,7 +146,10 @@ impl HierNet {
         let n = input.pos_star.len();
 
         // Rotation normalisation: gravity to −y.
-        let rot = cfg.rotation_normalisation.then(|| rotation_to_minus_y(input.gravity));
+        let rot = cfg
+            .rotation_normalisation
+            .then(|| rotation_to_minus_y(input.gravity))
+            .filter(|r| !(skips.identity_rotation && r.is_identity()));
         let (pos, bnd, normals, vel) = match &rot {
             Some(r) => (
                 rotate_points(r, input.pos_star),
@@ -191,12 +196,16 @@ impl HierNet {
         let st = graph.cconv(&self.fluid_conv.config, fluid_set, levels[0])?;
         let c_fluid = self.fluid_conv.forward(ff.clone(), &st);
         let d_fluid = self.fluid_dense.forward(ff);
-        let (c_obs, dense) = if kept.is_empty() {
+        let (c_obs, dense) = if kept.is_empty() && skips.empty_boundary {
             (bias_rows(&self.obs_conv, n_all, &device), d_fluid)
         } else {
             let bf = boundary_feature_tensor(cfg, &normals, &device);
             let st = graph.cconv(&self.obs_conv.config, bnd_set, levels[0])?;
-            (self.obs_conv.forward(bf.clone(), &st), Tensor::cat(vec![d_fluid, self.obs_dense.forward(bf)], 0))
+            let c_obs = self.obs_conv.forward(bf.clone(), &st);
+            // A dense over no rows adds no rows (and Burn's matmul rejects empty operands).
+            let dense =
+                if kept.is_empty() { d_fluid } else { Tensor::cat(vec![d_fluid, self.obs_dense.forward(bf)], 0) };
+            (c_obs, dense)
         };
         let mut prev = vec![Tensor::cat(vec![c_fluid, c_obs, dense], 1)];
 

@@ -8,12 +8,14 @@ pub mod hierarchy;
 pub mod import;
 pub mod input;
 pub mod rotation;
+pub mod skips;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
 
 pub use config::{BoundaryFeatures, NetworkConfig, NetworkConfigError, Preset, Variant};
 pub use input::{NetworkError, StepInput, StepOutput};
+pub use skips::Skips;
 
 use crate::graph::StepGraph;
 use crate::neighbors::Point;
@@ -27,6 +29,9 @@ pub struct Network {
     pub hier: Option<HierNet>,
     #[module(skip)]
     pub config: NetworkConfig,
+    /// Work left out where the scene cannot use it (all on by default; exact).
+    #[module(skip)]
+    pub skips: Skips,
 }
 
 /// Burn's random generator is one per device and process: initialisations hold this lock so
@@ -54,14 +59,15 @@ impl Network {
             Variant::Cconv => (Some(DlfNet::init(config, device)), None),
             Variant::Ascc | Variant::Nosym => (None, Some(HierNet::init(config, device))),
         };
-        Network { dlf, hier, config: config.clone() }
+        Network { dlf, hier, config: config.clone(), skips: Skips::default() }
     }
 
     /// Position corrections Δx `[N, 3]` for the fluid at `(x*, v*)`.
     pub fn correction(&self, input: &StepInput, graph: &mut StepGraph) -> Result<StepOutput, NetworkError> {
+        graph.reduce_flat_axes = self.skips.flat_axes;
         match (&self.dlf, &self.hier) {
-            (Some(n), _) => n.forward(&self.config, input, graph),
-            (None, Some(n)) => n.forward(&self.config, input, graph),
+            (Some(n), _) => n.forward(&self.config, &self.skips, input, graph),
+            (None, Some(n)) => n.forward(&self.config, &self.skips, input, graph),
             (None, None) => Err(NetworkError::Input("the network has no layers".into())),
         }
     }
@@ -160,6 +166,36 @@ mod tests {
                 s.abs() / a.max(1e-30)
             })
             .fold(0.0, f64::max)
+    }
+
+    /// Every skip is exact: the 2D obstacle network (rotation normalisation on, gravity −y, no
+    /// walls, flat z) and DLF without walls give the same Δx with each skip on or off (1e-6 of
+    /// max |Δx|, in fact bit-equal).
+    #[test]
+    fn skips_give_the_same_result_as_the_full_work() {
+        let d = dev();
+        let mut r = rng(11);
+        let pos2: Vec<Point> = uniform(&mut r, 200, 2, 0.1);
+        let vel2: Vec<Point> = (0..200).map(|_| [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), 0.0]).collect();
+        let (pos3, vel3) = blob(150, 12);
+        for (preset, pos, vel) in [(Preset::Obstacles2d, &pos2, &vel2), (Preset::Dlf, &pos3, &vel3)] {
+            let mut net = Network::init_seeded(&NetworkConfig::preset(preset), &d, 5);
+            let (full, _) = {
+                net.skips = Skips::none();
+                correction(&net, pos, vel, &[], &[])
+            };
+            let scale = full.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0);
+            let mut variants = vec![("all", Skips::default())];
+            variants.extend(Skips::each_off());
+            for (name, skips) in variants {
+                net.skips = skips;
+                let (dx, _) = correction(&net, pos, vel, &[], &[]);
+                let err =
+                    dx.iter().flatten().zip(full.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                assert!(err <= 1e-6 * scale, "{preset:?} with {name}: Δx differs by {err} (scale {scale})");
+            }
+        }
     }
 
     #[test]

@@ -16,6 +16,11 @@ impl Rotation {
         Rotation(std::array::from_fn(|i| std::array::from_fn(|j| m[j][i])))
     }
 
+    /// Exactly the identity (rotating by it changes nothing).
+    pub fn is_identity(&self) -> bool {
+        self.0 == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    }
+
     pub fn apply(&self, p: &Point) -> Point {
         let m = &self.0;
         std::array::from_fn(|i| m[i][0] * p[0] + m[i][1] * p[1] + m[i][2] * p[2])

@@ -1,6 +1,7 @@
 //! `dmcf stress`: the suite's bounds hold on the reference solver's own data, an untrained
 //! network breaks them (it lets the fluid fall through the floor) and the command says so with
 //! the bound and a non-zero exit, and adversarial scenes give defined results, never a panic.
+//! `dmcf bench`: every row against the reference, skips exact, CSV/JSON/plot written.
 
 mod common;
 
@@ -12,6 +13,19 @@ use dmcf_data::generate::{generate, GenerateConfig};
 use dmcf_data::stability::{energy_budget, extent_along, kinetic_energy, total_mass, Walls};
 use dmcf_train::dataset::{split_files, SceneData};
 use dmcf_train::stress::{stress, StressArgs};
+
+/// A random (untrained) column network saved as `dir/random.ckpt`, with the tiny dataset and
+/// config `dir/c.toml`.
+fn random_model(dir: &std::path::Path) -> dmcf_train::config::TrainConfig {
+    dataset(dir);
+    let cfg = config(dir, "c", &[]);
+    #[allow(deprecated)]
+    let dev = burn::tensor::Device::ndarray();
+    let net = Network::init_seeded(&cfg.model, &dev, 0);
+    let meta = dmcf_train::checkpoint::CheckpointMeta { step: 0, best_valid: None, model: toml::Table::new() };
+    dmcf_train::checkpoint::save(&dir.join("random.ckpt"), &meta, &net, None).unwrap();
+    cfg
+}
 
 fn args(config: &std::path::Path, cases: &[&str]) -> StressArgs {
     StressArgs {
@@ -96,14 +110,7 @@ fn an_untrained_network_breaks_the_bounds_and_adversarial_scenes_are_defined() {
 fn the_command_prints_the_broken_bound_and_exits_non_zero() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    dataset(dir);
-    let cfg = config(dir, "c", &[]);
-    #[allow(deprecated)]
-    let dev = burn::tensor::Device::ndarray();
-    let net = Network::init_seeded(&cfg.model, &dev, 0);
-    let ck = dir.join("random.ckpt");
-    let meta = dmcf_train::checkpoint::CheckpointMeta { step: 0, best_valid: None, model: toml::Table::new() };
-    dmcf_train::checkpoint::save(&ck, &meta, &net, None).unwrap();
+    random_model(dir);
     let json = dir.join("stress.json");
     let run = |cases: &str| {
         Command::new(env!("CARGO_BIN_EXE_dmcf"))
@@ -125,4 +132,50 @@ fn the_command_prints_the_broken_bound_and_exits_non_zero() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
     let out = run("sideways");
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown case `sideways`"));
+}
+
+/// The bench on a tiny column scene: the reference row has zero error, every SPH row and the
+/// network a finite positive one; the network rows with skips off have exactly the error of the
+/// row with skips on; step shares add up to the whole step; CSV, JSON and plot are written.
+#[test]
+fn bench_measures_every_row_against_the_reference() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    random_model(dir);
+    let model = format!("{}={}", dir.join("c.toml").display(), dir.join("random.ckpt").display());
+    let args = dmcf_train::bench::BenchArgs {
+        configs: vec![model],
+        scene: None,
+        frames: 10,
+        sph_dt: vec![0.0025, 0.00125],
+        reference_dt: None,
+        skips: true,
+        repeat: 1,
+        out: Some(dir.join("bench")),
+        overrides: Vec::new(),
+    };
+    let r = dmcf_train::bench::bench(&args).unwrap();
+    let kinds: Vec<&str> = r.rows.iter().map(|r| r.kind.as_str()).collect();
+    assert_eq!(kinds, ["reference", "sph", "sph", "network", "network", "network", "network", "network"]);
+    assert_eq!(r.rows[0].mean_distance, 0.0);
+    for row in &r.rows[1..] {
+        assert!(row.mean_distance > 0.0 && row.mean_distance.is_finite(), "{row:?}");
+        assert!(
+            row.seconds_per_frame > 0.0 && (row.seconds_per_sim_second - row.seconds_per_frame / 0.0025).abs() < 1e-9
+        );
+    }
+    let net = &r.rows[3];
+    for row in &r.rows[4..] {
+        assert!(row.name.contains("(no "), "{}", row.name);
+        assert_eq!(row.mean_distance, net.mean_distance, "{} is not exact", row.name);
+        let s = row.shares.as_ref().unwrap();
+        let sum = s.search + s.stencils + s.network + s.integrate + s.host;
+        assert!((sum - 1.0).abs() < 1e-6, "shares add to {sum}");
+    }
+    dmcf_train::bench::bench_cmd(&args).unwrap();
+    let csv = std::fs::read_to_string(dir.join("bench/bench.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + r.rows.len());
+    assert!(dir.join("bench/bench.json").exists());
+    let png = image::open(dir.join("bench/pareto.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (960, 640));
 }

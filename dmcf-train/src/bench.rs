@@ -1,0 +1,302 @@
+//! `dmcf bench`: run time against error for one scene of a family. Every row — our SPH solver
+//! at several sub-step limits and each trained network (with and without the scene skips) —
+//! is measured in this process on this machine, against a high-accuracy reference run of our
+//! solver (a quarter of the ground truth's sub-step). Prints a table, writes the raw numbers
+//! (`bench.csv`, `bench.json`) and a Pareto plot (`pareto.png`: seconds per simulated second,
+//! log scale, against mean distance).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use dmcf_core::network::Skips;
+use dmcf_core::simulator::StepTimes;
+use dmcf_data::compare::{compare, CompareOptions};
+use dmcf_data::Frame;
+use serde::Serialize;
+
+use crate::baseline::{manifest, sph_rollout};
+use crate::config::TrainConfig;
+use crate::dataset::{split_files, SceneData};
+use crate::eval::{load_network, predict_timed};
+
+/// Options of `dmcf bench`.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Model configs, each `CONFIG` (its run's best.ckpt or its [weights]) or
+    /// `CONFIG=CHECKPOINT`; the first one's evaluation split gives the scene.
+    #[arg(required = true)]
+    pub configs: Vec<String>,
+    /// Scene file of a generated dataset (default: the first scene of the evaluation split).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Frames to simulate.
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+    /// SPH sub-step limits to bench, seconds (default: one frame, half a frame, and the ground
+    /// truth's own limit).
+    #[arg(long, value_delimiter = ',')]
+    pub sph_dt: Vec<f64>,
+    /// Sub-step limit of the reference run (default: a quarter of the ground truth's).
+    #[arg(long)]
+    pub reference_dt: Option<f64>,
+    /// Also time each network with every scene skip off (and each skip alone off).
+    #[arg(long)]
+    pub skips: bool,
+    /// Time every network row this many times and keep the fastest (run-to-run noise).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
+    /// Output directory (default `<train.out of the first config>/bench`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a key of every config.
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+}
+
+/// Shares of a network step's time (fractions of the whole step).
+#[derive(Debug, Clone, Serialize)]
+pub struct Shares {
+    pub search: f64,
+    pub stencils: f64,
+    pub network: f64,
+    pub integrate: f64,
+    pub host: f64,
+}
+
+impl Shares {
+    fn of(times: &[StepTimes]) -> Self {
+        let sum = |f: &dyn Fn(&StepTimes) -> f64| times.iter().map(f).sum::<f64>();
+        let total = sum(&|t| t.total).max(1e-12);
+        Shares {
+            search: sum(&|t| t.search) / total,
+            stencils: sum(&|t| t.stencils) / total,
+            network: sum(&|t| t.network()) / total,
+            integrate: sum(&|t| t.integrate) / total,
+            host: sum(&|t| t.host) / total,
+        }
+    }
+}
+
+/// One row of the table.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    pub name: String,
+    /// `reference`, `sph` or `network`.
+    pub kind: String,
+    pub seconds_per_frame: f64,
+    /// Wall time per simulated second.
+    pub seconds_per_sim_second: f64,
+    /// Mean over frames of the mean particle distance to the reference, metres.
+    pub mean_distance: f64,
+    /// Mean over frames of the exact EMD to the reference (when within `eval.emd_max_particles`).
+    pub emd: Option<f64>,
+    /// At the last frame.
+    pub final_mean_distance: f64,
+    pub shares: Option<Shares>,
+}
+
+/// The whole bench.
+#[derive(Debug, Serialize)]
+pub struct BenchReport {
+    pub scene: String,
+    pub particles: usize,
+    pub frames: usize,
+    pub frame_dt: f64,
+    pub threads: usize,
+    pub rows: Vec<BenchRow>,
+}
+
+fn row(
+    name: String,
+    kind: &str,
+    spf: f64,
+    frame_dt: f64,
+    pred: &[Frame],
+    reference: &[Frame],
+    opt: &CompareOptions,
+) -> Result<BenchRow> {
+    let c = compare(pred, reference, opt).map_err(anyhow::Error::msg)?;
+    let last = c.frames.last().map(|f| f.mean_distance).unwrap_or(0.0);
+    Ok(BenchRow {
+        name,
+        kind: kind.into(),
+        seconds_per_frame: spf,
+        seconds_per_sim_second: spf / frame_dt,
+        mean_distance: c.mean.mean_distance,
+        emd: c.mean.emd,
+        final_mean_distance: last,
+        shares: None,
+    })
+}
+
+/// The skip settings a network row is timed with: all on, all off, each one off.
+fn skip_variants(all: bool) -> Vec<(String, Skips)> {
+    let mut v = vec![(String::new(), Skips::default())];
+    if all {
+        v.push((" (no skips)".into(), Skips::none()));
+        for (name, s) in Skips::each_off() {
+            v.push((format!(" (no {name} skip)"), s));
+        }
+    }
+    v
+}
+
+/// `CONFIG` or `CONFIG=CHECKPOINT`.
+fn split_model(s: &str) -> (PathBuf, Option<PathBuf>) {
+    match s.split_once('=') {
+        Some((c, k)) => (PathBuf::from(c), Some(PathBuf::from(k))),
+        None => (PathBuf::from(s), None),
+    }
+}
+
+/// Runs the bench.
+pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
+    let models: Vec<(PathBuf, Option<PathBuf>)> = args.configs.iter().map(|s| split_model(s)).collect();
+    let cfgs: Vec<TrainConfig> = models
+        .iter()
+        .map(|(c, _)| TrainConfig::from_file(c, &args.overrides).map_err(Into::into))
+        .collect::<Result<_>>()?;
+    let first = &cfgs[0];
+    let file = match &args.scene {
+        Some(f) => f.clone(),
+        None => {
+            let (dataset, _) = first.eval_dataset().context("the first config has no [data] or [eval] dataset")?;
+            crate::train_cmds::ensure_eval_dataset(first)?;
+            split_files(&dataset, &first.eval.split)?.into_iter().next().context("the evaluation split is empty")?
+        }
+    };
+    let dataset = file.parent().and_then(Path::parent).context("the scene is not in <dataset>/<split>/")?;
+    let m = manifest(dataset)?;
+    let sd = SceneData::read(&file, first.model.gravity)?;
+    let frames = args.frames.min(sd.frames.len().saturating_sub(1)).max(1);
+    let init = m.config.family.scene(m.seed, 0);
+    let truth_dt = init.solver.max_dt();
+    let frame_dt = m.dt;
+    let ref_dt = args.reference_dt.unwrap_or(truth_dt / 4.0);
+    let mut sph_dts =
+        if args.sph_dt.is_empty() { vec![frame_dt, frame_dt / 2.0, truth_dt] } else { args.sph_dt.clone() };
+    sph_dts.sort_by(|a, b| b.total_cmp(a));
+    sph_dts.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    for c in &cfgs {
+        if (c.model.dt as f64 - frame_dt).abs() > 1e-6 * frame_dt {
+            bail!("a model steps {} s but the scene's frames are {frame_dt} s apart", c.model.dt);
+        }
+    }
+    let opt = CompareOptions {
+        density_radius: first.model.radii[0],
+        bins: 64,
+        dt: frame_dt,
+        gravity: sd.scene.gravity,
+        emd_max_particles: first.eval.emd_max_particles,
+    };
+    println!(
+        "bench on {} ({} particles, {frames} frames of {frame_dt} s, {} threads); reference: our SPH with sub-steps ≤ {ref_dt:.2e} s",
+        file.display(),
+        sd.frames[0].len(),
+        rayon::current_num_threads()
+    );
+    let (reference, ref_spf) = sph_rollout(&m, &sd, frames, ref_dt)?;
+    let mut rows = vec![row("SPH reference".into(), "reference", ref_spf, frame_dt, &reference, &reference, &opt)?];
+    print_row(&rows[0]);
+    for dt in sph_dts {
+        let (pred, spf) = sph_rollout(&m, &sd, frames, dt)?;
+        rows.push(row(format!("SPH dt ≤ {dt:.2e} s"), "sph", spf, frame_dt, &pred, &reference, &opt)?);
+        print_row(rows.last().expect("pushed"));
+    }
+    for ((path, ckpt), cfg) in models.iter().zip(&cfgs) {
+        let mut net = load_network(cfg, ckpt.as_deref()).with_context(|| path.display().to_string())?;
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        for (suffix, skips) in skip_variants(args.skips) {
+            net.skips = skips;
+            let (mut pred, mut times) = predict_timed(&net, &sd, frames)?;
+            let per_frame = |t: &[StepTimes]| t.iter().map(|t| t.total).sum::<f64>() / t.len().max(1) as f64;
+            for _ in 1..args.repeat.max(1) {
+                let (p, t) = predict_timed(&net, &sd, frames)?;
+                if per_frame(&t) < per_frame(&times) {
+                    (pred, times) = (p, t);
+                }
+            }
+            let spf = per_frame(&times);
+            let mut r = row(format!("{stem}{suffix}"), "network", spf, frame_dt, &pred, &reference, &opt)?;
+            r.shares = Some(Shares::of(&times));
+            print_row(&r);
+            rows.push(r);
+        }
+    }
+    Ok(BenchReport {
+        scene: file.display().to_string(),
+        particles: sd.frames[0].len(),
+        frames,
+        frame_dt,
+        threads: rayon::current_num_threads(),
+        rows,
+    })
+}
+
+fn print_row(r: &BenchRow) {
+    let shares = r
+        .shares
+        .as_ref()
+        .map(|s| {
+            format!(
+                "search {:>4.1} %  stencils {:>4.1} %  layers {:>4.1} %  integrate {:>4.1} %  host {:>4.1} %",
+                100.0 * s.search,
+                100.0 * s.stencils,
+                100.0 * s.network,
+                100.0 * s.integrate,
+                100.0 * s.host
+            )
+        })
+        .unwrap_or_default();
+    println!(
+        "{:<36} {:>10.4} s/frame {:>10.2} s/sim-s  mean dist {:>9.3e}  EMD {:>9}  last {:>9.3e}  {shares}",
+        r.name,
+        r.seconds_per_frame,
+        r.seconds_per_sim_second,
+        r.mean_distance,
+        r.emd.map(|e| format!("{e:.3e}")).unwrap_or("-".into()),
+        r.final_mean_distance
+    );
+}
+
+/// The rows as CSV.
+pub fn csv(r: &BenchReport) -> String {
+    let mut s = String::from(
+        "name,kind,seconds_per_frame,seconds_per_sim_second,mean_distance,emd,final_mean_distance,search,stencils,network,integrate,host\n",
+    );
+    for row in &r.rows {
+        let sh = row.shares.as_ref();
+        let f = |v: Option<f64>| v.map(|v| format!("{v:e}")).unwrap_or_default();
+        s += &format!(
+            "\"{}\",{},{:e},{:e},{:e},{},{:e},{},{},{},{},{}\n",
+            row.name.replace('"', "'"),
+            row.kind,
+            row.seconds_per_frame,
+            row.seconds_per_sim_second,
+            row.mean_distance,
+            f(row.emd),
+            row.final_mean_distance,
+            f(sh.map(|s| s.search)),
+            f(sh.map(|s| s.stencils)),
+            f(sh.map(|s| s.network)),
+            f(sh.map(|s| s.integrate)),
+            f(sh.map(|s| s.host)),
+        );
+    }
+    s
+}
+
+/// `dmcf bench`.
+pub fn bench_cmd(args: &BenchArgs) -> Result<()> {
+    let report = bench(args)?;
+    let out = match &args.out {
+        Some(o) => o.clone(),
+        None => TrainConfig::from_file(&split_model(&args.configs[0]).0, &args.overrides)?.train.out.join("bench"),
+    };
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    dmcf_data::io::write_atomic(&out.join("bench.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    dmcf_data::io::write_atomic(&out.join("bench.csv"), csv(&report).as_bytes())?;
+    crate::plot::pareto(&out.join("pareto.png"), &report)?;
+    println!("raw numbers: {}/bench.{{csv,json}}  plot: {}", out.display(), out.join("pareto.png").display());
+    Ok(())
+}
