@@ -19,6 +19,67 @@ pub struct CompareOptions {
     pub gravity: [f32; 3],
     /// Skip the exact EMD above this many particles (it is O(N²) memory-free but ~O(N^2.5) time).
     pub emd_max_particles: usize,
+    /// The metrics to compute; the others are NaN (null in JSON), `None` for the optional ones.
+    pub metrics: MetricSet,
+}
+
+/// Which metrics a comparison computes ("metrics only when asked").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MetricSet {
+    /// `distance`: mean distance and RMSE.
+    pub distance: bool,
+    /// `emd`: exact EMD (also limited by `emd_max_particles`).
+    pub emd: bool,
+    /// `velocity`: JSD of |v| and the 3-component KL.
+    pub velocity: bool,
+    /// `density`: max-density deviation.
+    pub density: bool,
+    /// `com`: centre-of-mass error.
+    pub centre_of_mass: bool,
+    /// `momentum`: momentum change per step.
+    pub momentum: bool,
+}
+
+impl Default for MetricSet {
+    fn default() -> Self {
+        MetricSet::all()
+    }
+}
+
+impl MetricSet {
+    /// The names accepted by [`MetricSet::parse`].
+    pub const NAMES: [&'static str; 6] = ["distance", "emd", "velocity", "density", "com", "momentum"];
+
+    pub fn all() -> Self {
+        MetricSet { distance: true, emd: true, velocity: true, density: true, centre_of_mass: true, momentum: true }
+    }
+
+    /// From names (see [`MetricSet::NAMES`]); an empty list means all.
+    pub fn parse<S: AsRef<str>>(names: &[S]) -> Result<Self, String> {
+        if names.is_empty() {
+            return Ok(MetricSet::all());
+        }
+        let mut m = MetricSet {
+            distance: false,
+            emd: false,
+            velocity: false,
+            density: false,
+            centre_of_mass: false,
+            momentum: false,
+        };
+        for n in names {
+            match n.as_ref() {
+                "distance" => m.distance = true,
+                "emd" => m.emd = true,
+                "velocity" => m.velocity = true,
+                "density" => m.density = true,
+                "com" => m.centre_of_mass = true,
+                "momentum" => m.momentum = true,
+                other => return Err(format!("unknown metric `{other}` (metrics: {})", MetricSet::NAMES.join(", "))),
+            }
+        }
+        Ok(m)
+    }
 }
 
 /// Metrics of one frame pair.
@@ -59,19 +120,23 @@ pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<
         if p.len() != g.len() {
             return Err(format!("frame {t}: prediction has {} particles, truth {}", p.len(), g.len()));
         }
-        let emd = (p.len() <= opt.emd_max_particles).then(|| emd_squared(&p.pos, &g.pos));
-        let momentum_change = (t > 0 && pred[t - 1].len() == p.len() && p.m.len() == p.len())
+        let m = &opt.metrics;
+        let emd = (m.emd && p.len() <= opt.emd_max_particles).then(|| emd_squared(&p.pos, &g.pos));
+        let momentum_change = (m.momentum && t > 0 && pred[t - 1].len() == p.len() && p.m.len() == p.len())
             .then(|| metrics::momentum_change(&pred[t - 1].vel, &p.vel, &p.m, opt.dt, opt.gravity));
+        let asked = |on: bool, f: &dyn Fn() -> f64| if on { f() } else { f64::NAN };
         frames.push(FrameMetrics {
             frame: t,
             particles: p.len(),
-            mean_distance: metrics::mean_distance(&p.pos, &g.pos),
-            rmse: metrics::rmse(&p.pos, &g.pos),
+            mean_distance: asked(m.distance, &|| metrics::mean_distance(&p.pos, &g.pos)),
+            rmse: asked(m.distance, &|| metrics::rmse(&p.pos, &g.pos)),
             emd,
-            velocity_jsd: metrics::velocity_jsd(&p.vel, &g.vel, opt.bins),
-            velocity_kl_components: metrics::velocity_kl_components(&p.vel, &g.vel, opt.bins),
-            max_density_deviation: metrics::max_density_deviation(&p.pos, &g.pos, &boundary, opt.density_radius),
-            centre_of_mass_error: metrics::centre_of_mass_error(&p.pos, &g.pos),
+            velocity_jsd: asked(m.velocity, &|| metrics::velocity_jsd(&p.vel, &g.vel, opt.bins)),
+            velocity_kl_components: asked(m.velocity, &|| metrics::velocity_kl_components(&p.vel, &g.vel, opt.bins)),
+            max_density_deviation: asked(m.density, &|| {
+                metrics::max_density_deviation(&p.pos, &g.pos, &boundary, opt.density_radius)
+            }),
+            centre_of_mass_error: asked(m.centre_of_mass, &|| metrics::centre_of_mass_error(&p.pos, &g.pos)),
             momentum_change,
         });
     }
@@ -92,4 +157,47 @@ pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<
         momentum_change: mean_of(&|f| f.momentum_change),
     };
     Ok(Comparison { frames, mean })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frames(shift: f32) -> Vec<Frame> {
+        (0..3)
+            .map(|k| Frame {
+                frame_id: k,
+                pos: (0..20).map(|i| [i as f32 * 0.01 + shift * k as f32, 0.1, 0.0]).collect(),
+                vel: (0..20).map(|i| [0.1 * i as f32, shift, 0.0]).collect(),
+                m: vec![1.0; 20],
+                ..Default::default()
+            })
+            .collect()
+    }
+
+    /// Metrics only when asked: the asked ones equal those of a full comparison, the others
+    /// are NaN / None.
+    #[test]
+    fn only_the_asked_metrics_are_computed() {
+        let (p, t) = (frames(0.01), frames(0.0));
+        let mut opt = CompareOptions {
+            density_radius: 0.05,
+            bins: 8,
+            dt: 0.01,
+            gravity: [0.0, -9.81, 0.0],
+            emd_max_particles: 100,
+            metrics: MetricSet::all(),
+        };
+        let full = compare(&p, &t, &opt).unwrap();
+        opt.metrics = MetricSet::parse(&["distance", "emd"]).unwrap();
+        let some = compare(&p, &t, &opt).unwrap();
+        for (a, b) in full.frames.iter().zip(&some.frames) {
+            assert_eq!((a.mean_distance, a.rmse, a.emd), (b.mean_distance, b.rmse, b.emd));
+            assert!(b.velocity_jsd.is_nan() && b.max_density_deviation.is_nan() && b.centre_of_mass_error.is_nan());
+            assert!(b.momentum_change.is_none());
+        }
+        assert!(full.frames[2].momentum_change.is_some() && full.mean.mean_distance > 0.0);
+        assert_eq!(MetricSet::parse::<&str>(&[]).unwrap(), MetricSet::all());
+        assert!(MetricSet::parse(&["emd", "speed"]).unwrap_err().contains("unknown metric `speed`"));
+    }
 }

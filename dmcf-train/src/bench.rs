@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use dmcf_core::network::Skips;
 use dmcf_core::simulator::StepTimes;
-use dmcf_data::compare::{compare, CompareOptions};
+use dmcf_data::compare::{compare, CompareOptions, MetricSet};
 use dmcf_data::Frame;
 use serde::Serialize;
 
@@ -104,6 +104,9 @@ pub struct BenchReport {
     pub frame_dt: f64,
     pub threads: usize,
     pub rows: Vec<BenchRow>,
+    /// Seconds to score the reference against itself with the asked metrics (distance, EMD)
+    /// and with all metrics: what "metrics only when asked" saves per rollout.
+    pub metric_seconds: (f64, f64),
 }
 
 fn row(
@@ -188,6 +191,8 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
         dt: frame_dt,
         gravity: sd.scene.gravity,
         emd_max_particles: first.eval.emd_max_particles,
+        // Metrics only when asked: the table shows distance and EMD.
+        metrics: MetricSet::parse(&["distance", "emd"]).expect("known names"),
     };
     println!(
         "bench on {} ({} particles, {frames} frames of {frame_dt} s, {} threads); reference: our SPH with sub-steps ≤ {ref_dt:.2e} s",
@@ -196,6 +201,16 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
         rayon::current_num_threads()
     );
     let (reference, ref_spf) = sph_rollout(&m, &sd, frames, ref_dt)?;
+    let timed = |metrics: MetricSet| -> Result<f64> {
+        let t0 = std::time::Instant::now();
+        compare(&reference, &reference, &CompareOptions { metrics, ..opt.clone() }).map_err(anyhow::Error::msg)?;
+        Ok(t0.elapsed().as_secs_f64())
+    };
+    let metric_seconds = (timed(opt.metrics)?, timed(MetricSet::all())?);
+    println!(
+        "metrics only when asked: distance + EMD {:.3} s per rollout, all metrics {:.3} s",
+        metric_seconds.0, metric_seconds.1
+    );
     let mut rows = vec![row("SPH reference".into(), "reference", ref_spf, frame_dt, &reference, &reference, &opt)?];
     print_row(&rows[0]);
     for dt in sph_dts {
@@ -230,6 +245,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
         frame_dt,
         threads: rayon::current_num_threads(),
         rows,
+        metric_seconds,
     })
 }
 

@@ -171,6 +171,10 @@ pub struct EvalSection {
     /// Generation config for `dataset` when it is missing.
     #[serde(default)]
     pub generate: Option<PathBuf>,
+    /// Metrics to compute (`distance`, `emd`, `velocity`, `density`, `com`, `momentum`); empty
+    /// = all. The others are reported as null.
+    #[serde(default)]
+    pub metrics: Vec<String>,
 }
 fn d_split() -> String {
     "test".into()
@@ -184,6 +188,7 @@ impl Default for EvalSection {
             emd_max_particles: d_emd_max(),
             dataset: None,
             generate: None,
+            metrics: Vec::new(),
         }
     }
 }

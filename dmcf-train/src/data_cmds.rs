@@ -41,6 +41,10 @@ pub struct CompareArgs {
     /// Skip the exact EMD for frames with more particles than this.
     #[arg(long, default_value_t = 20_000)]
     pub emd_max_particles: usize,
+    /// Compute only these metrics (comma-separated: distance, emd, velocity, density, com,
+    /// momentum; default all).
+    #[arg(long, value_delimiter = ',')]
+    pub metrics: Vec<String>,
 }
 
 fn print_summary(s: &FileSummary) {
@@ -109,6 +113,7 @@ pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
         dt,
         gravity,
         emd_max_particles: args.emd_max_particles,
+        metrics: dmcf_data::compare::MetricSet::parse(&args.metrics).map_err(anyhow::Error::msg)?,
     };
     let c = compare(&pred, &truth, &opt)
         .map_err(|e| anyhow::anyhow!("{} vs {}: {e}", args.pred.display(), args.truth.display()))?;

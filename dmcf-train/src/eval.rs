@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use dmcf_core::network::import::{import_dlf, import_dmcf};
 use dmcf_core::simulator::{rollout, StepTimes};
 use dmcf_core::Network;
-use dmcf_data::compare::{compare, CompareOptions, FrameMetrics};
+use dmcf_data::compare::{compare, CompareOptions, FrameMetrics, MetricSet};
 use dmcf_data::{write_frames, Frame};
 use serde::Serialize;
 
@@ -136,6 +136,7 @@ pub fn evaluate_with(
             dt: cfg.model.dt as f64,
             gravity: sd.scene.gravity,
             emd_max_particles: cfg.eval.emd_max_particles,
+            metrics: MetricSet::parse(&cfg.eval.metrics).map_err(anyhow::Error::msg)?,
         };
         let c = compare(&pred, &sd.frames[..=steps], &opt).map_err(anyhow::Error::msg)?;
         let png = out_dir.join(format!("{}.png", sd.name().trim_end_matches(".msgpack.zst")));
