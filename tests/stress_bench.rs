@@ -39,6 +39,8 @@ fn args(config: &std::path::Path, cases: &[&str]) -> StressArgs {
         json: None,
         out: None,
         overrides: Vec::new(),
+        baseline: None,
+        sph_dt: None,
     }
 }
 
@@ -87,7 +89,14 @@ fn an_untrained_network_breaks_the_bounds_and_adversarial_scenes_are_defined() {
     let file = &split_files(&dir.join("ds"), "test").unwrap()[0];
     let scene = SceneData::read(file, cfg.model.gravity).unwrap();
     let cases = ["long", "tiled-x10", "gravity-rotated", "coincident", "single", "empty"];
-    let report = stress(&net, &cfg, &scene, &args(&dir.join("c.toml"), &cases), &dir.join("pics")).unwrap();
+    let report = stress(
+        &dmcf_train::stress::Model::Network(&net),
+        &cfg,
+        &scene,
+        &args(&dir.join("c.toml"), &cases),
+        &dir.join("pics"),
+    )
+    .unwrap();
     let names: Vec<&str> = report.cases.iter().map(|c| c.case.as_str()).collect();
     assert_eq!(names, cases);
     let case = |n: &str| report.cases.iter().find(|c| c.case == n).unwrap();
@@ -178,4 +187,30 @@ fn bench_measures_every_row_against_the_reference() {
     assert!(dir.join("bench/bench.json").exists());
     let png = image::open(dir.join("bench/pareto.png")).unwrap();
     assert_eq!((png.width(), png.height()), (960, 640));
+}
+
+/// Our SPH solver meets every bound of the suite on a column (the bounds are physical, not
+/// tuned to a model), and coincident particles are a clear error.
+#[test]
+fn the_reference_solver_passes_its_stress_suite() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let cfg = config(dir, "c", &[]);
+    let m = dmcf_train::baseline::manifest(&dir.join("ds")).unwrap();
+    let init = m.config.family.scene(m.seed, 0);
+    let model = dmcf_train::stress::Model::Sph { solver: init.solver.clone(), frame_dt: init.frame_dt };
+    let files = split_files(&dir.join("ds"), "test").unwrap();
+    let scene = SceneData::read(&files[0], cfg.model.gravity).unwrap();
+    let cases = ["long", "noise", "kick", "gravity-x0", "gravity-x3", "tiled-x10", "wall-impact", "coincident"];
+    // Long enough (0.3 s) for the perturbations to settle before the last 10 % of the frames.
+    let mut a = args(&dir.join("c.toml"), &cases);
+    a.short_frames = 120;
+    let report = stress(&model, &cfg, &scene, &a, &dir.join("pics")).unwrap();
+    for c in &report.cases {
+        assert!(c.passed(), "{}: {:?}", c.case, c.failures);
+        assert!(c.error.is_none() || c.case == "coincident", "{}: {:?}", c.case, c.error);
+    }
+    let co = report.cases.iter().find(|c| c.case == "coincident").unwrap();
+    assert!(co.error.as_deref().unwrap_or("").contains("coincide"), "{co:?}");
 }

@@ -175,6 +175,10 @@ fn non_finite_input_is_an_error() {
     let cfg = SolverConfig::new(2, 0.01);
     let e = Solver::new(cfg, vec![[0.0; 3]], vec![[f64::NAN, 0.0, 0.0]], Vec::new()).unwrap_err();
     assert!(e.to_string().contains("fluid velocity 0"), "{e}");
+    // Coincident particles (also +0.0 against −0.0) are an error naming both.
+    let x = vec![[0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -0.0, 0.0]];
+    let e = Solver::new(SolverConfig::new(2, 0.01), x, vec![[0.0; 3]; 3], Vec::new()).unwrap_err();
+    assert!(e.to_string().contains("fluid particles 1 and 2 coincide"), "{e}");
 }
 
 /// The 1D "standing liquid" columns of the training data stand still: after 200 frames

@@ -54,6 +54,45 @@ pub struct StressArgs {
     pub out: Option<PathBuf>,
     #[arg(long = "set")]
     pub overrides: Vec<String>,
+    /// Stress a baseline instead of the network: `sph` = our reference solver (its scene
+    /// settings from the dataset's manifest) with sub-steps of at most `--sph-dt` (default: the
+    /// ground truth's own), to check that the bounds hold for the physics itself.
+    #[arg(long)]
+    pub baseline: Option<String>,
+    #[arg(long)]
+    pub sph_dt: Option<f64>,
+}
+
+/// What is stressed: a network, or our SPH solver with a scene's settings.
+pub enum Model<'a> {
+    Network(&'a Network),
+    Sph { solver: dmcf_data::sph::SolverConfig, frame_dt: f64 },
+}
+
+impl Model<'_> {
+    /// Rolls `c` out for `c.frames` frames, calling `each(k, pos, vel)` after frame k.
+    fn rollout(&self, c: &CaseScene, each: &mut dyn FnMut(usize, &[Vec3], &[Vec3])) -> Result<(), String> {
+        match self {
+            Model::Network(net) => {
+                rollout(net, &c.scene, &c.pos, &c.vel, c.frames, &eval_device(), |k, p, v, _| each(k, p, v))
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }
+            Model::Sph { solver, frame_dt } => {
+                let mut cfg = solver.clone();
+                cfg.gravity = c.scene.gravity.map(|g| g as f64);
+                let to64 = |v: &[Vec3]| v.iter().map(|p| p.map(|c| c as f64)).collect::<Vec<_>>();
+                let to32 = |v: &[[f64; 3]]| v.iter().map(|p| p.map(|c| c as f32)).collect::<Vec<_>>();
+                let mut s = dmcf_data::sph::Solver::new(cfg, to64(&c.pos), to64(&c.vel), to64(&c.scene.boundary))
+                    .map_err(|e| e.to_string())?;
+                for k in 1..=c.frames {
+                    s.advance(*frame_dt).map_err(|e| format!("frame {k}: {e}"))?;
+                    each(k, &to32(&s.x), &to32(&s.v));
+                }
+                Ok(())
+            }
+        }
+    }
 }
 
 /// Every case, in the order they run.
@@ -302,7 +341,7 @@ impl Base<'_> {
 
 /// Runs one case and checks it against `bounds`.
 fn run_case(
-    net: &Network,
+    model: &Model,
     base: &Base,
     name: &str,
     c: &CaseScene,
@@ -333,7 +372,7 @@ fn run_case(
     let mut density = Vec::with_capacity(c.frames);
     let mut last = c.pos.clone();
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        rollout(net, &c.scene, &c.pos, &c.vel, c.frames, &eval_device(), |k, p, v, _| {
+        model.rollout(c, &mut |k, p, v| {
             rep.frames_done = k;
             let (esc, tun) = (walls.escaped(p, base.spacing, up), walls.tunnelled(p, base.spacing, base.spacing));
             rep.max_escaped = rep.max_escaped.max(esc);
@@ -363,8 +402,8 @@ fn run_case(
         })
     }));
     match result {
-        Ok(Ok(_)) => {}
-        Ok(Err(e)) => rep.error = Some(e.to_string()),
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => rep.error = Some(e),
         Err(panic) => {
             let msg = panic
                 .downcast_ref::<String>()
@@ -421,7 +460,7 @@ fn run_case(
 
 /// Runs the suite on `scene` (frame 0 is the base state).
 pub fn stress(
-    net: &Network,
+    model: &Model,
     cfg: &TrainConfig,
     scene: &SceneData,
     args: &StressArgs,
@@ -450,7 +489,7 @@ pub fn stress(
     let mut cases = Vec::new();
     for (k, name) in chosen.iter().enumerate() {
         let rep = match base.build(name, long, args.short_frames, args.seed.wrapping_add(k as u64)) {
-            Ok(c) => run_case(net, &base, name, &c, &bounds, Some(&out.join(format!("{name}.png")))),
+            Ok(c) => run_case(model, &base, name, &c, &bounds, Some(&out.join(format!("{name}.png")))),
             Err(why) => CaseReport { case: name.to_string(), skipped: Some(why), ..Default::default() },
         };
         print_case(&rep);
@@ -507,10 +546,28 @@ pub fn stress_cmd(args: &StressArgs) -> Result<()> {
         }
     };
     let scene = SceneData::read(&file, cfg.model.gravity)?;
-    let net = load_network(&cfg, args.checkpoint.as_deref())?;
-    let out = args.out.clone().unwrap_or_else(|| cfg.train.out.join("stress"));
-    println!("stress suite of {:?} on {} (pictures in {})", cfg.model.variant, file.display(), out.display());
-    let report = stress(&net, &cfg, &scene, args, &out)?;
+    let net;
+    let (model, what, default_out) = match args.baseline.as_deref() {
+        None => {
+            net = load_network(&cfg, args.checkpoint.as_deref())?;
+            (Model::Network(&net), format!("{:?}", cfg.model.variant), "stress")
+        }
+        Some("sph") => {
+            let dataset = file.parent().and_then(Path::parent).context("the scene is not in <dataset>/<split>/")?;
+            let m = crate::baseline::manifest(dataset)?;
+            let init = m.config.family.scene(m.seed, 0);
+            let mut solver = init.solver.clone();
+            if let Some(dt) = args.sph_dt {
+                solver.max_dt = Some(dt);
+            }
+            let what = format!("our SPH solver (sub-steps ≤ {:.2e} s)", solver.max_dt());
+            (Model::Sph { solver, frame_dt: init.frame_dt }, what, "stress-sph")
+        }
+        Some(other) => bail!("unknown baseline `{other}` (expected sph)"),
+    };
+    let out = args.out.clone().unwrap_or_else(|| cfg.train.out.join(default_out));
+    println!("stress suite of {what} on {} (pictures in {})", file.display(), out.display());
+    let report = stress(&model, &cfg, &scene, args, &out)?;
     let b = &report.bounds;
     println!(
         "bounds: escaped + tunnelled ≤ {}, max-density error (last 10 %) ≤ {}, KE ≤ {}× budget, momentum drift ≤ {:.0e} (no walls)",

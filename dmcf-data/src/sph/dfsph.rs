@@ -255,6 +255,14 @@ impl Solver {
                 return Err(SolverError::Config(format!("{set} {i} is not finite: {:?}", pts[i])));
             }
         }
+        // Coincident fluid particles have no defined pressure gradient between them; the
+        // solver would blow them apart with CFL steps shrinking without bound.
+        let mut seen = std::collections::HashMap::with_capacity(x.len());
+        for (i, p) in x.iter().enumerate() {
+            if let Some(j) = seen.insert(p.map(|c| (c + 0.0).to_bits()), i) {
+                return Err(SolverError::Config(format!("fluid particles {j} and {i} coincide at {p:?}")));
+            }
+        }
         let h = 2.0 * config.spacing;
         let kernel = CubicSpline::new(h, config.dims);
         let mass = config.rest_density / lattice_kernel_sum(&kernel, config.spacing, config.active_axes());
