@@ -85,9 +85,10 @@ impl Walls {
     }
 
     /// Particles inside the domain but in or behind a wall, for walls sampled at `spacing`:
-    /// inside a wall's lattice (the 4 nearest boundary particles are all closer than 0.9
-    /// spacing: a lattice cell's corners are at most 0.87 spacing away, while fluid pressed
-    /// against a wall has one boundary particle that close), or past a wall's first layer (the
+    /// inside a wall's lattice (at least 4 boundary particles closer than 0.9 spacing — a
+    /// lattice cell's corners are at most 0.87 spacing away — and at least 2 of them facing
+    /// away, `(x − b)·n < −spacing / 4`: fluid in a narrow gap between two walls has boundary
+    /// particles that close too, but they all face it), or past a wall's first layer (the
     /// nearest boundary particle `b`, normal `n`, is within a spacing and `(x − b)·n <
     /// −spacing / 2`). The distance conditions keep a particle that hits an obstacle's vertex,
     /// whose nearest boundary particle may face another way, from counting. Escaped particles
@@ -95,17 +96,22 @@ impl Walls {
     pub fn tunnelled(&self, pos: &[Vec3], spacing: f32, margin: f32) -> usize {
         let Some(tree) = &self.tree else { return 0 };
         let (lo, hi) = self.bbox.expect("walls have a bbox");
-        let four = std::num::NonZero::new(4).expect("4 > 0");
+        let eight = std::num::NonZero::new(8).expect("8 > 0");
+        let along = |p: &Vec3, i: u64| -> f32 {
+            let (b, n) = (self.points[i as usize], self.normals[i as usize]);
+            (0..3).map(|a| (p[a] - b[a]) * n[a]).sum()
+        };
         pos.iter()
             .filter(|p| p.iter().all(|v| v.is_finite()))
             .filter(|p| (0..3).all(|a| p[a] >= lo[a] - margin && p[a] <= hi[a] + margin))
             .filter(|p| {
-                let near = tree.query(*p).nearest_n::<SquaredEuclidean<f32>>(four).execute();
-                let inside = near.len() == 4 && near.iter().all(|n| n.distance < (0.9 * spacing).powi(2));
+                let near = tree.query(*p).nearest_n::<SquaredEuclidean<f32>>(eight).execute();
+                let close: Vec<u64> =
+                    near.iter().filter(|n| n.distance < (0.9 * spacing).powi(2)).map(|n| n.item as u64).collect();
+                let facing_away = close.iter().filter(|&&i| along(p, i) < -0.25 * spacing).count();
+                let inside = close.len() >= 4 && facing_away >= 2;
                 let first = &near[0];
-                let (b, n) = (self.points[first.item as usize], self.normals[first.item as usize]);
-                let along: f32 = (0..3).map(|a| (p[a] - b[a]) * n[a]).sum();
-                inside || (first.distance < spacing * spacing && along < -0.5 * spacing)
+                inside || (first.distance < spacing * spacing && along(p, first.item as u64) < -0.5 * spacing)
             })
             .count()
     }
@@ -212,8 +218,17 @@ mod tests {
         assert_eq!(w.tunnelled(&pos, d, d), 1);
         // Inside a solid 2D lattice (an obstacle): at a cell centre, 0.71 spacings from 4 points.
         let solid: Vec<Vec3> = (0..5).flat_map(|i| (0..5).map(move |j| [i as f32 * d, j as f32 * d, 0.0])).collect();
-        let s = Walls::new(&solid, &vec![[0.0, 1.0, 0.0]; solid.len()]);
-        assert_eq!(s.tunnelled(&[[1.5 * d, 2.5 * d, 0.0], [2.0 * d, 5.0 * d, 0.0]], d, d), 1);
+        let normals: Vec<Vec3> =
+            solid.iter().map(|p| if p[1] > 2.0 * d { [0.0, 1.0, 0.0] } else { [0.0, -1.0, 0.0] }).collect();
+        let s = Walls::new(&solid, &normals);
+        assert_eq!(s.tunnelled(&[[1.5 * d, 2.5 * d, 0.0], [1.5 * d, 3.5 * d, 0.0], [2.0 * d, 5.0 * d, 0.0]], d, d), 2);
+        // A gap 1.4 spacings wide between two walls facing each other: the fluid in it is fine.
+        let mut gap: Vec<Vec3> = (0..10).map(|i| [i as f32 * d, 0.0, 0.0]).collect();
+        let mut gn = vec![[0.0, 1.0, 0.0]; gap.len()];
+        gap.extend((0..10).map(|i| [i as f32 * d, 1.4 * d, 0.0]));
+        gn.extend(vec![[0.0, -1.0, 0.0]; 10]);
+        let g = Walls::new(&gap, &gn);
+        assert_eq!(g.tunnelled(&[[4.5 * d, 0.7 * d, 0.0], [4.0 * d, 0.7 * d, 0.0]], d, d), 0);
         assert_eq!(w.escaped(&pos, d, up), 1);
         // High above the open floor is not escaping; beside it is.
         let fine = [[0.5, 0.5 * d, 0.0], [0.1, 0.2, 0.0]];
