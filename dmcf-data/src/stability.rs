@@ -88,32 +88,44 @@ impl Walls {
     /// inside a wall's lattice (at least 4 boundary particles closer than 0.9 spacing — a
     /// lattice cell's corners are at most 0.87 spacing away — and at least 2 of them facing
     /// away, `(x − b)·n < −spacing / 4`: fluid in a narrow gap between two walls has boundary
-    /// particles that close too, but they all face it), or past a wall's first layer (the
-    /// nearest boundary particle `b`, normal `n`, is within a spacing and `(x − b)·n <
-    /// −spacing / 2`). The distance conditions keep a particle that hits an obstacle's vertex,
-    /// whose nearest boundary particle may face another way, from counting. Escaped particles
-    /// are not counted twice.
+    /// particles that close too, but they all face it), or, for a thin wall (fewer than 4
+    /// boundary particles within 2 spacings, e.g. a 1D floor), past its first layer (the nearest
+    /// boundary particle `b`, normal `n`, is within a spacing and `(x − b)·n < −spacing / 2`).
+    /// Escaped particles are not counted twice.
     pub fn tunnelled(&self, pos: &[Vec3], spacing: f32, margin: f32) -> usize {
-        let Some(tree) = &self.tree else { return 0 };
+        self.tunnelled_particles(pos, spacing, margin).len()
+    }
+
+    /// The particles [`Walls::tunnelled`] counts.
+    pub fn tunnelled_particles(&self, pos: &[Vec3], spacing: f32, margin: f32) -> Vec<usize> {
+        let Some(tree) = &self.tree else { return Vec::new() };
         let (lo, hi) = self.bbox.expect("walls have a bbox");
         let eight = std::num::NonZero::new(8).expect("8 > 0");
         let along = |p: &Vec3, i: u64| -> f32 {
             let (b, n) = (self.points[i as usize], self.normals[i as usize]);
             (0..3).map(|a| (p[a] - b[a]) * n[a]).sum()
         };
-        pos.iter()
-            .filter(|p| p.iter().all(|v| v.is_finite()))
-            .filter(|p| (0..3).all(|a| p[a] >= lo[a] - margin && p[a] <= hi[a] + margin))
-            .filter(|p| {
-                let near = tree.query(*p).nearest_n::<SquaredEuclidean<f32>>(eight).execute();
+        (0..pos.len())
+            .filter(|&i| {
+                let p = &pos[i];
+                if !(p.iter().all(|v| v.is_finite())
+                    && (0..3).all(|a| p[a] >= lo[a] - margin && p[a] <= hi[a] + margin))
+                {
+                    return false;
+                }
+                let near = tree.query(p).nearest_n::<SquaredEuclidean<f32>>(eight).execute();
                 let close: Vec<u64> =
                     near.iter().filter(|n| n.distance < (0.9 * spacing).powi(2)).map(|n| n.item as u64).collect();
                 let facing_away = close.iter().filter(|&&i| along(p, i) < -0.25 * spacing).count();
                 let inside = close.len() >= 4 && facing_away >= 2;
+                // Lattice walls (≥ 4 boundary particles within 2 spacings) are judged by
+                // `inside` alone: their points' normals near a polygon's vertex are not the
+                // surface's. Thin walls (a 1D floor) by the side of their nearest particle.
+                let thin = near.iter().filter(|n| n.distance < (2.0 * spacing).powi(2)).count() < 4;
                 let first = &near[0];
-                inside || (first.distance < spacing * spacing && along(p, first.item as u64) < -0.5 * spacing)
+                inside || (thin && first.distance < spacing * spacing && along(p, first.item as u64) < -0.5 * spacing)
             })
-            .count()
+            .collect()
     }
 }
 

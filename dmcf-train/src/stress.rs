@@ -143,6 +143,8 @@ pub struct CaseReport {
     pub max_tunnelled: usize,
     /// First frame with an escaped or tunnelled particle.
     pub first_lost_frame: Option<usize>,
+    /// The first tunnelled particle: index and position at `first_lost_frame`.
+    pub first_tunnelled: Option<(usize, [f32; 3])>,
     pub max_density_error: f64,
     pub max_density_frame: usize,
     pub density_tail: f64,
@@ -374,7 +376,11 @@ fn run_case(
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         model.rollout(c, &mut |k, p, v| {
             rep.frames_done = k;
-            let (esc, tun) = (walls.escaped(p, base.spacing, up), walls.tunnelled(p, base.spacing, base.spacing));
+            let tunnelled = walls.tunnelled_particles(p, base.spacing, base.spacing);
+            let (esc, tun) = (walls.escaped(p, base.spacing, up), tunnelled.len());
+            if let (Some(&i), None) = (tunnelled.first(), rep.first_tunnelled) {
+                rep.first_tunnelled = Some((i, p[i]));
+            }
             rep.max_escaped = rep.max_escaped.max(esc);
             rep.max_tunnelled = rep.max_tunnelled.max(tun);
             if esc + tun > 0 && rep.first_lost_frame.is_none() {
@@ -424,8 +430,12 @@ fn run_case(
         }
         let lost = rep.max_escaped + rep.max_tunnelled;
         if lost > bounds.escaped_or_tunnelled {
+            let which = rep
+                .first_tunnelled
+                .map(|(i, p)| format!("; first tunnelled: particle {i} at {p:?}"))
+                .unwrap_or_default();
             rep.failures.push(format!(
-                "{} escaped + {} tunnelled particles > {} (first at frame {})",
+                "{} escaped + {} tunnelled particles > {} (first at frame {}{which})",
                 rep.max_escaped,
                 rep.max_tunnelled,
                 bounds.escaped_or_tunnelled,
