@@ -4,8 +4,9 @@ use std::path::Path;
 
 use dmcf_data::generate::{generate, GenerateConfig};
 
-fn data_configs() -> Vec<std::path::PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/data");
+/// The `*.toml` files of `configs/<sub>` (sorted).
+fn toml_files(sub: &str) -> Vec<std::path::PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(sub);
     let mut v: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -36,15 +37,12 @@ fn quick_data_configs_generate() {
     }
 }
 
+fn data_configs() -> Vec<std::path::PathBuf> {
+    toml_files("data")
+}
+
 fn train_configs() -> Vec<std::path::PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
-    let mut v: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    v.sort();
-    v
+    toml_files("")
 }
 
 /// Every training config parses (unknown keys would be errors), its model validates, and the
