@@ -81,15 +81,7 @@ impl Model<'_> {
             Model::Sph { solver, frame_dt } => {
                 let mut cfg = solver.clone();
                 cfg.gravity = c.scene.gravity.map(|g| g as f64);
-                let to64 = |v: &[Vec3]| v.iter().map(|p| p.map(|c| c as f64)).collect::<Vec<_>>();
-                let to32 = |v: &[[f64; 3]]| v.iter().map(|p| p.map(|c| c as f32)).collect::<Vec<_>>();
-                let mut s = dmcf_data::sph::Solver::new(cfg, to64(&c.pos), to64(&c.vel), to64(&c.scene.boundary))
-                    .map_err(|e| e.to_string())?;
-                for k in 1..=c.frames {
-                    s.advance(*frame_dt).map_err(|e| format!("frame {k}: {e}"))?;
-                    each(k, &to32(&s.x), &to32(&s.v));
-                }
-                Ok(())
+                crate::baseline::sph_frames(cfg, &c.pos, &c.vel, &c.scene.boundary, *frame_dt, c.frames, each)
             }
         }
     }
