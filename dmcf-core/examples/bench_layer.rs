@@ -7,9 +7,15 @@
 //! CConv: kernel [4,4,4], 8 → 32 channels, poly6 window, volume-preserving mapping.
 //! ASCC: kernel [6,6,6], 32 → 3 channels, peak window, same radius and block.
 //! Prints medians over `--reps` runs, in milliseconds. `search_ms` is the kiddo search;
-//! `stencil_ms` = `taps_ms` (the per-edge taps) + `prepare_ms` (the fused operator or the tap
-//! tensors, once, shared by the plain and the autodiff device); `fwd_ms` / `fwd_bwd_ms` run the layer
-//! on the prepared taps (the forward+backward time includes its forward).
+//! `stencil_ms` = `taps_ms` (building the stencil: per-query window sums; on the generic paths
+//! also the materialised taps) + `prepare_ms` (what the devices need before the first call: the
+//! reversed edge list for the fused transposed gradients, or the tap tensors); `fwd_ms` /
+//! `fwd_bwd_ms` run the layer (the forward+backward time includes its forward and the gradients
+//! of both the features and the kernel).
+//!
+//! Also printed: the FLOP floor of the layer, `N·K·Cin·Cout` multiply-adds for the GEMM plus
+//! `E·8·min(Cin, Cout)` for the per-edge accumulation (8 trilinear taps per edge), and the
+//! achieved GFLOP/s of the forward (2 flops per multiply-add).
 
 use std::time::Instant;
 
@@ -17,7 +23,7 @@ use burn::prelude::*;
 use burn::tensor::{DType, Distribution};
 use clap::Parser;
 use dmcf_core::device::{device, BackendKind};
-use dmcf_core::{fixed_radius_search, AsccConfig, CConvConfig, DeviceStencil, Point};
+use dmcf_core::{fixed_radius_search, AsccConfig, CConvConfig, DeviceStencil, IndexMode, Point};
 
 #[derive(Parser, Debug)]
 struct Args {
@@ -39,6 +45,9 @@ struct Args {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
+    /// Use the generic tensor-op path (select / select_assign) instead of the fused kernel.
+    #[arg(long)]
+    generic: bool,
 }
 
 /// The first `n` points of a cubic lattice of spacing 0.05 m.
@@ -92,14 +101,23 @@ fn main() {
     let mut edges = 0;
     let mut taps = 0;
     for _ in 0..args.reps {
-        let (t, nl) = time(|| fixed_radius_search(&pts, &pts, radius, ascc).unwrap());
+        let (t, nl) = time(|| std::sync::Arc::new(fixed_radius_search(&pts, &pts, radius, ascc).unwrap()));
         search.push(t);
         edges = nl.num_edges();
-        let (t_taps, s) = time(|| if ascc { ascc_cfg.stencil(&nl) } else { cconv_cfg.stencil(&nl) });
+        let (t_taps, s) = time(|| {
+            let s = if ascc { ascc_cfg.stencil(nl.clone()) } else { cconv_cfg.stencil(nl.clone()) };
+            if args.generic {
+                s.tap_list();
+            }
+            s
+        });
         let (t_prep, (st, st_ad)) = time(|| {
             let shared = std::sync::Arc::new(s);
-            let (a, b) =
+            let (mut a, mut b) =
                 (DeviceStencil::new(shared.clone(), &dev, DType::F32), DeviceStencil::new(shared, &ad, DType::F32));
+            if args.generic {
+                (a, b) = (a.with_index_mode(IndexMode::Select), b.with_index_mode(IndexMode::Select));
+            }
             let (cin, cout) = if ascc { (32, 3) } else { (8, 32) };
             a.prepare(cin, cout);
             b.prepare(cin, cout);
@@ -109,7 +127,7 @@ fn main() {
         prep_ms.push(t_prep);
         let t = t_taps + t_prep;
         stencil.push(t);
-        taps = st.num_taps();
+        taps = if args.generic { st.host().tap_list().weight.len() } else { 0 };
         let feats = Tensor::<2>::random([args.n, cin], Distribution::Normal(0.0, 1.0), &dev);
         let (layer_c, layer_a) = (cconv_cfg.init(&dev), ascc_cfg.init(&dev));
         let run = || {
@@ -127,12 +145,20 @@ fn main() {
                 layer_c.forward(feats_ad.clone(), &st_ad)
             };
             let grads = out.sum().backward();
-            feats_ad.grad(&grads).unwrap().into_data()
+            let kernel_grad = if ascc {
+                layer_a.half_kernel.val().grad(&grads).map(|g| g.into_data())
+            } else {
+                layer_c.kernel.val().grad(&grads).map(|g| g.into_data())
+            };
+            (feats_ad.grad(&grads).unwrap().into_data(), kernel_grad.expect("kernel gradient"))
         });
         fwd_bwd.push(t);
     }
     let (search, stencil, fwd, fwd_bwd) = (median(search), median(stencil), median(fwd), median(fwd_bwd));
     let (taps_ms, prep_ms) = (median(taps_ms), median(prep_ms));
+    let (cin, cout, kv) = if ascc { (32usize, 3usize, 216usize) } else { (8, 32, 64) };
+    let floor_macs = (args.n * kv * cin * cout + edges * 8 * cin.min(cout)) as f64;
+    let gflops = 2.0 * floor_macs / (fwd * 1e-3) / 1e9;
     if args.json {
         println!(
             "{}",
@@ -140,13 +166,14 @@ fn main() {
                 "n": args.n, "layer": args.layer, "backend": format!("{:?}", args.backend).to_lowercase(),
                 "edges": edges, "taps": taps,
                 "search_ms": search, "stencil_ms": stencil, "taps_ms": taps_ms, "prepare_ms": prep_ms, "fwd_ms": fwd, "fwd_bwd_ms": fwd_bwd,
-                "reps": args.reps,
+                "reps": args.reps, "threads": rayon::current_num_threads(), "generic": args.generic,
+                "floor_mmacs": floor_macs / 1e6, "fwd_gflops": gflops,
             })
         );
     } else {
         println!(
-            "{} n={} edges={edges} taps={taps}: search {search:.1} ms, stencil {stencil:.1} ms (taps {taps_ms:.1} + prepare {prep_ms:.1}), fwd {fwd:.1} ms, fwd+bwd {fwd_bwd:.1} ms",
-            args.layer, args.n
+            "{} n={} edges={edges} taps={taps}: search {search:.1} ms, stencil {stencil:.1} ms (taps {taps_ms:.1} + prepare {prep_ms:.1}), fwd {fwd:.1} ms, fwd+bwd {fwd_bwd:.1} ms; floor {:.0} M multiply-adds, fwd {gflops:.2} GFLOP/s",
+            args.layer, args.n, floor_macs / 1e6
         );
     }
 }

@@ -9,16 +9,19 @@
 //! reflection and negation: `G = concat([−flip_all(W_h), W_h], sym_axis)`. The layer is computed
 //! as two convolutions sharing one stencil: `Σ_j a_ij f_jᵀ G(d_ij) + f_iᵀ Σ_j a_ij G(d_ij)`.
 
+use std::sync::Arc;
+
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use serde::{Deserialize, Serialize};
 
 use crate::cconv::check_common;
+use crate::conv_kernel::ConvKind;
 use crate::error::ConfigError;
 use crate::filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
 use crate::neighbors::NeighborList;
-use crate::stencil::{conv_taps, DeviceStencil, Stencil};
+use crate::stencil::{conv_taps, DeviceStencil, IndexMode, Stencil};
 
 fn default_kernel_size() -> [usize; 3] {
     [6, 6, 6]
@@ -114,7 +117,8 @@ impl AsccConfig {
 
     /// Taps of this layer's filter on a neighbour list. The list must be of one point set with
     /// itself, searched with `ignore_query_point` (self excluded).
-    pub fn stencil(&self, neighbors: &NeighborList) -> Stencil {
+    pub fn stencil(&self, neighbors: impl Into<Arc<NeighborList>>) -> Stencil {
+        let neighbors = neighbors.into();
         assert!(neighbors.ignore_query_point, "ASCC needs a neighbour list that excludes the query point");
         Stencil::new_mirrored(neighbors, &self.geometry(), self.window)
     }
@@ -177,6 +181,13 @@ pub fn ascc(features: Tensor<2>, kernel: Tensor<5>, stencil: &DeviceStencil) -> 
     let [kz, ky, kx, kcin, cout] = kernel.dims();
     let kv = kz * ky * kx;
     let flat = kernel.reshape([kv, kcin, cout]);
+    if stencil.index_mode == IndexMode::Fused {
+        // One pass: every tap carries w · (f_i + f_j).
+        if stencil.num_edges() == 0 {
+            return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
+        }
+        return crate::fused::conv(features, flat, stencil.host().clone(), ConvKind::Ascc);
+    }
     let conv_term = conv_taps(features.clone(), flat.clone(), stencil);
     // M_i = Σ_k S[i, k] · G[k] with S the per-cell tap sums: [N, K] · [K, Cin·Cout].
     let m = stencil.cell_sums().matmul(flat.reshape([kv, cin * cout])).reshape([n, cin, cout]);
@@ -303,7 +314,7 @@ mod tests {
                     let pts = uniform(&mut rng, n, dims, side_for(n, dims, r, 10.0));
                     let cfg = config(dims, cin, cout, r);
                     let nl = fixed_radius_search(&pts, &pts, r, true).unwrap();
-                    let st = cfg.stencil(&nl);
+                    let st = std::sync::Arc::new(cfg.stencil(&nl));
                     let hs = cfg.half_kernel_shape();
                     let gen = |rng: &mut rand_chacha::ChaCha8Rng, k: usize| -> Vec<f64> {
                         (0..k).map(|_| rng.gen_range(-1.0..1.0)).collect()

@@ -3,6 +3,8 @@
 //! `out(x_i) = Σ_{j ∈ N(i)} w(|d_ij|²/R²) · Σ_corners t_c · W[c]ᵀ f_j (+ bias)`, with
 //! `d_ij = p_j − x_i`, optionally divided by `Σ_j w(…)` (`normalize`).
 
+use std::sync::Arc;
+
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::Distribution;
@@ -93,7 +95,7 @@ impl CConvConfig {
     }
 
     /// Taps of this layer's filter on a neighbour list.
-    pub fn stencil(&self, neighbors: &NeighborList) -> Stencil {
+    pub fn stencil(&self, neighbors: impl Into<Arc<NeighborList>>) -> Stencil {
         Stencil::new(neighbors, &self.geometry(), self.window)
     }
 
@@ -228,7 +230,7 @@ mod tests {
                         cfg.kernel_size = kernel_for(dims);
                         cfg.normalize = normalize;
                         let nl = fixed_radius_search(&data, &queries, r, false).unwrap();
-                        let st = cfg.stencil(&nl);
+                        let st = std::sync::Arc::new(cfg.stencil(&nl));
                         let kv: usize = cfg.kernel_size.iter().product();
                         let [kz, ky, kx] = cfg.kernel_size;
                         let gen = |rng: &mut rand_chacha::ChaCha8Rng, n: usize| -> Vec<f64> {

@@ -89,15 +89,13 @@ pub struct Taps {
 }
 
 impl Taps {
-    #[inline]
+    #[inline(always)]
     fn push(&mut self, cell: usize, weight: f32) {
-        // A tap of weight exactly 0 adds exactly 0: dropping it changes no result and skips the
-        // unused axes of 1D/2D kernels for free.
-        if weight != 0.0 {
-            self.cell[self.len] = cell as u32;
-            self.weight[self.len] = weight;
-            self.len += 1;
-        }
+        // A tap of weight exactly 0 adds exactly 0: dropping it changes no result. Written
+        // branch-free (the slot is overwritten by the next tap when dropped).
+        self.cell[self.len] = cell as u32;
+        self.weight[self.len] = weight;
+        self.len += (weight != 0.0) as usize;
     }
 
     /// The taps as `(cell, weight)` pairs.
@@ -130,9 +128,10 @@ impl FilterGeometry {
     }
 
     /// Filter coordinates (continuous cell coordinates, `[x, y, z]`) of relative position `d`.
+    #[inline(always)]
     pub fn filter_coordinates(&self, d: Point) -> [f32; 3] {
         let inv_extent = 1.0 / self.extent;
-        let mut u = match self.mapping {
+        let u = match self.mapping {
             CoordinateMapping::BallToCubeVolumePreserving => {
                 let s = 2.0 * inv_extent;
                 let u = ball_to_cube_volume_preserving([d[0] * s, d[1] * s, d[2] * s]);
@@ -144,22 +143,87 @@ impl FilterGeometry {
             }
             CoordinateMapping::Identity => [d[0] * inv_extent, d[1] * inv_extent, d[2] * inv_extent],
         };
+        let c = self.cube_to_cells::<1>([[u[0]], [u[1]], [u[2]]]);
+        [c[0][0], c[1][0], c[2][0]]
+    }
+
+    /// Cube coordinates `[-0.5, 0.5]` (per axis, `L` lanes) → continuous cell coordinates.
+    #[inline(always)]
+    fn cube_to_cells<const L: usize>(&self, mut u: [[f32; L]; 3]) -> [[f32; L]; 3] {
         let size = self.size_xyz();
         for a in 0..3 {
             let k = size[a];
-            if self.align_corners {
-                u[a] = (u[a] + 0.5) * (k as f32 - 1.0);
-            } else {
-                u[a] = u[a] * k as f32 + self.offset[a] + (k / 2) as f32;
-                if k % 2 == 0 {
-                    u[a] -= 0.5;
+            for v in u[a].iter_mut() {
+                if self.align_corners {
+                    *v = (*v + 0.5) * (k as f32 - 1.0);
+                } else {
+                    *v = *v * k as f32 + self.offset[a] + (k / 2) as f32;
+                    if k % 2 == 0 {
+                        *v -= 0.5;
+                    }
                 }
             }
         }
         u
     }
 
+    /// Taps of [`LANES`] relative positions at once (`scale`: each one's window). Volume-
+    /// preserving mapping with linear interpolation, the layers' default, runs lane-parallel
+    /// (vectorised); other geometries fall back to [`FilterGeometry::taps`] per lane. Either way
+    /// each lane's taps equal `taps(d[l], scale[l])` bit for bit (zero weights are kept here).
+    #[inline(always)]
+    pub fn taps_batch(&self, d: &[Point; LANES], scale: &[f32; LANES]) -> TapBatch {
+        let mut out = TapBatch { corners: 0, cell: [[0; LANES]; 8], weight: [[0.0; LANES]; 8] };
+        if self.mapping == CoordinateMapping::BallToCubeVolumePreserving && self.interpolation == Interpolation::Linear
+        {
+            // Plain loops rather than closures: everything here must inline into callers
+            // compiled with wider vector instructions.
+            let s = 2.0 * (1.0 / self.extent);
+            let mut scaled = [[0.0f32; LANES]; 3];
+            for l in 0..LANES {
+                for a in 0..3 {
+                    scaled[a][l] = d[l][a] * s;
+                }
+            }
+            let mut u = vp_map::<LANES>(scaled[0], scaled[1], scaled[2]);
+            for axis in u.iter_mut() {
+                for v in axis.iter_mut() {
+                    *v *= 0.5;
+                }
+            }
+            let c = self.cube_to_cells(u);
+            let [kx, ky, kz] = self.size_xyz();
+            let (xs, wx, nx) = linear_axis(c[0], kx);
+            let (ys, wy, ny) = linear_axis(c[1], ky);
+            let (zs, wz, nz) = linear_axis(c[2], kz);
+            for dz in 0..nz {
+                for dy in 0..ny {
+                    for dx in 0..nx {
+                        let t = out.corners;
+                        for l in 0..LANES {
+                            out.cell[t][l] = (zs[dz][l] * ky as u32 + ys[dy][l]) * kx as u32 + xs[dx][l];
+                            // Same product order as Open3D: (wx · wy) · wz.
+                            out.weight[t][l] = wx[dx][l] * wy[dy][l] * wz[dz][l] * scale[l];
+                        }
+                        out.corners += 1;
+                    }
+                }
+            }
+        } else {
+            out.corners = 8;
+            for l in 0..LANES {
+                let t = self.taps(d[l], scale[l]);
+                for c in 0..t.len {
+                    out.cell[c][l] = t.cell[c];
+                    out.weight[c][l] = t.weight[c];
+                }
+            }
+        }
+        out
+    }
+
     /// Interpolation taps of filter coordinates `c` (`[x, y, z]`), each weight times `scale`.
+    #[inline(always)]
     pub fn taps_at(&self, c: [f32; 3], scale: f32) -> Taps {
         let [kx, ky, kz] = self.size_xyz();
         let flat = |x: usize, y: usize, z: usize| (z * ky + y) * kx + x;
@@ -170,25 +234,17 @@ impl FilterGeometry {
                 taps.push(flat(idx(c[0], kx), idx(c[1], ky), idx(c[2], kz)), scale);
             }
             Interpolation::Linear => {
-                // Truncation toward zero, then clamping, exactly as Open3D's LINEAR mode.
-                let i0 = |v: f32, k: usize| (v as i64).clamp(0, k as i64 - 1) as usize;
-                let (x0, y0, z0) = (i0(c[0], kx), i0(c[1], ky), i0(c[2], kz));
-                let (x1, y1, z1) = ((x0 + 1).min(kx - 1), (y0 + 1).min(ky - 1), (z0 + 1).min(kz - 1));
-                let a = (c[0] - x0 as f32).clamp(0.0, 1.0);
-                let b = (c[1] - y0 as f32).clamp(0.0, 1.0);
-                let g = (c[2] - z0 as f32).clamp(0.0, 1.0);
-                let corners = [
-                    ((1.0 - a) * (1.0 - b) * (1.0 - g), x0, y0, z0),
-                    (a * (1.0 - b) * (1.0 - g), x1, y0, z0),
-                    ((1.0 - a) * b * (1.0 - g), x0, y1, z0),
-                    (a * b * (1.0 - g), x1, y1, z0),
-                    ((1.0 - a) * (1.0 - b) * g, x0, y0, z1),
-                    (a * (1.0 - b) * g, x1, y0, z1),
-                    ((1.0 - a) * b * g, x0, y1, z1),
-                    (a * b * g, x1, y1, z1),
-                ];
-                for (w, x, y, z) in corners {
-                    taps.push(flat(x, y, z), w * scale);
+                let (xs, wx, nx) = linear_axis([c[0]], kx);
+                let (ys, wy, ny) = linear_axis([c[1]], ky);
+                let (zs, wz, nz) = linear_axis([c[2]], kz);
+                for dz in 0..nz {
+                    for dy in 0..ny {
+                        for dx in 0..nx {
+                            // Same product order as Open3D: (wx · wy) · wz.
+                            let w = wx[dx][0] * wy[dy][0] * wz[dz][0] * scale;
+                            taps.push(flat(xs[dx][0] as usize, ys[dy][0] as usize, zs[dz][0] as usize), w);
+                        }
+                    }
                 }
             }
             Interpolation::LinearBorder => {
@@ -220,50 +276,116 @@ impl FilterGeometry {
     }
 
     /// Interpolation taps of relative position `d`, each weight times `scale` (the window).
-    #[inline]
+    #[inline(always)]
     pub fn taps(&self, d: Point, scale: f32) -> Taps {
         self.taps_at(self.filter_coordinates(d), scale)
     }
 }
 
 /// Volume-preserving ball → cube map on `[-1, 1]³` (Open3D's sphere→cylinder→cube).
+#[inline(always)]
 pub fn ball_to_cube_volume_preserving(u: [f32; 3]) -> [f32; 3] {
-    let [mut x, mut y, mut z] = u;
-    // Sphere → cylinder (axis z).
-    let sq_norm = x * x + y * y + z * z;
-    let norm = sq_norm.sqrt();
-    if sq_norm < 1e-12 {
-        x = 0.0;
-        y = 0.0;
-        z = 0.0;
-    } else if 1.25 * z * z > x * x + y * y {
-        let s = (3.0 * norm / (norm + z.abs())).sqrt();
-        x *= s;
-        y *= s;
-        z = norm.copysign(z);
-    } else {
-        let s = norm / (x * x + y * y).sqrt();
-        x *= s;
-        y *= s;
-        z *= 1.5;
+    let m = vp_map::<1>([u[0]], [u[1]], [u[2]]);
+    [m[0][0], m[1][0], m[2][0]]
+}
+
+/// Lanes per [`TapBatch`] (8 f32 = one AVX register).
+pub const LANES: usize = 8;
+
+/// Taps of [`LANES`] edges: corner `t` of lane `l` is `(cell[t][l], weight[t][l])`; the first
+/// `corners` corners are used (8 in 3D, 4 in 2D, 2 in 1D); weights may be 0.
+#[derive(Debug, Clone, Copy)]
+pub struct TapBatch {
+    pub corners: usize,
+    pub cell: [[u32; LANES]; 8],
+    pub weight: [[f32; LANES]; 8],
+}
+
+/// One axis of linear interpolation on `L` lanes: truncation toward zero, then clamping,
+/// exactly as Open3D's LINEAR mode. Returns the two cells, their weights, and how many corners
+/// the axis has (an axis of size 1 contributes the factor 1 exactly: its second corner would
+/// weigh 0, so it is not iterated and a 2D kernel has 4 corners, a 1D one 2).
+#[inline(always)]
+fn linear_axis<const L: usize>(v: [f32; L], k: usize) -> ([[u32; L]; 2], [[f32; L]; 2], usize) {
+    let mut cells = [[0u32; L]; 2];
+    let mut weights = [[0.0f32; L]; 2];
+    let last = k as i32 - 1;
+    for l in 0..L {
+        let i0 = (v[l] as i32).clamp(0, last);
+        let t = (v[l] - i0 as f32).clamp(0.0, 1.0);
+        cells[0][l] = i0 as u32;
+        cells[1][l] = (i0 + 1).min(last) as u32;
+        weights[0][l] = 1.0 - t;
+        weights[1][l] = t;
     }
-    // Cylinder → cube.
-    let sq_norm_xy = x * x + y * y;
-    let norm_xy = sq_norm_xy.sqrt();
+    (cells, weights, if k == 1 { 1 } else { 2 })
+}
+
+/// `atan(x)` for `|x| ≤ 1` (Cephes `atanf`: one reduction by π/4, a degree-9 odd polynomial;
+/// about 2e-7 relative error). Branch-free and odd (`atan(−x) = −atan(x)` exactly), so it runs
+/// lane-parallel and keeps the mapping odd.
+#[inline(always)]
+fn atan_unit(x: f32) -> f32 {
+    let ax = x.abs();
+    let big = ax > 0.414_213_57; // tan(π/8)
+    let r = if big { (ax - 1.0) / (ax + 1.0) } else { ax };
+    let z = r * r;
+    let p = (((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_295e-1) * z * r + r;
+    let a = if big { std::f32::consts::FRAC_PI_4 + p } else { p };
+    a.copysign(x)
+}
+
+/// The volume-preserving map on `L` lanes, written branch-free (both cases computed, one
+/// selected) so that it vectorises; the selected case's arithmetic is Open3D's.
+#[inline(always)]
+fn vp_map<const L: usize>(xs: [f32; L], ys: [f32; L], zs: [f32; L]) -> [[f32; L]; 3] {
     const FOUR_OVER_PI: f32 = (4.0 / std::f64::consts::PI) as f32;
-    if sq_norm_xy < 1e-12 {
-        x = 0.0;
-        y = 0.0;
-    } else if y.abs() <= x.abs() {
-        let t = norm_xy.copysign(x);
-        y = t * FOUR_OVER_PI * (y / x).atan();
-        x = t;
-    } else {
-        let t = norm_xy.copysign(y);
-        x = t * FOUR_OVER_PI * (x / y).atan();
-        y = t;
+    let mut out = [[0.0f32; L]; 3];
+    for l in 0..L {
+        let (x, y, z) = (xs[l], ys[l], zs[l]);
+        // Sphere → cylinder (axis z).
+        let sq_norm = x * x + y * y + z * z;
+        let norm = sq_norm.sqrt();
+        let sq_xy = x * x + y * y;
+        let cap = 1.25 * z * z > sq_xy;
+        let s_cap = (3.0 * norm / (norm + z.abs())).sqrt();
+        let s_side = norm / sq_xy.sqrt();
+        let s = if cap { s_cap } else { s_side };
+        let tiny = sq_norm < 1e-12;
+        let cx = if tiny { 0.0 } else { x * s };
+        let cy = if tiny { 0.0 } else { y * s };
+        let cz = if tiny {
+            0.0
+        } else if cap {
+            norm.copysign(z)
+        } else {
+            z * 1.5
+        };
+        // Cylinder → cube.
+        let sq_norm_xy = cx * cx + cy * cy;
+        let norm_xy = sq_norm_xy.sqrt();
+        let x_major = cy.abs() <= cx.abs();
+        let (num, den) = if x_major { (cy, cx) } else { (cx, cy) };
+        let t = norm_xy.copysign(den);
+        let bent = t * FOUR_OVER_PI * atan_unit(num / den);
+        let flat_xy = sq_norm_xy < 1e-12;
+        out[0][l] = if flat_xy {
+            0.0
+        } else if x_major {
+            t
+        } else {
+            bent
+        };
+        out[1][l] = if flat_xy {
+            0.0
+        } else if x_major {
+            bent
+        } else {
+            t
+        };
+        out[2][l] = cz;
     }
-    [x, y, z]
+    out
 }
 
 /// Radial ball → cube map: `[-1, 1]³` ball onto the cube `[-0.5, 0.5]³`.

@@ -1,10 +1,8 @@
-//! The fused tap accumulation as a Burn backend extension: one op `taps_apply(x, op, adjoint)`
-//! that runs [`TapOperator`](crate::taps::TapOperator) in Rust with rayon on NdArray tensors,
-//! and its autodiff rule (the gradient of a linear operator is its adjoint).
-//!
-//! It replaces the generic `select` → scale → `select_assign(Add)` chain, which materialises a
-//! `[T, C]` tensor per layer (T = taps ≈ 8 × edges), with one pass over the taps and no
-//! intermediate. Other backends keep the generic path ([`IndexMode`](crate::stencil::IndexMode)).
+//! The fused CConv / ASCC op as a Burn backend extension: `fused_conv(features, kernel,
+//! stencil, kind)` runs [`crate::conv_kernel`] in Rust with rayon on NdArray tensors, and its
+//! autodiff rule calls the kernel's two gradient functions (each only when its input needs a
+//! gradient). Other backends keep the generic tensor-op path
+//! ([`IndexMode`](crate::stencil::IndexMode)).
 // NdArray is deprecated upstream; it is our default CPU backend (see README).
 #![allow(deprecated)]
 
@@ -16,15 +14,16 @@ use std::task::{Context, Poll, Waker};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{unary, Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::ops::FloatTensorOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::NdArray;
 use burn::backend::TensorMetadata;
-use burn::backend::{backend_extension, Autodiff, Backend, Dispatch};
+use burn::backend::{backend_extension, Autodiff, AutodiffBackend, Backend, Dispatch};
 use burn::tensor::{DType, Tensor, TensorData};
 
-use crate::taps::TapOperator;
+use crate::conv_kernel::{self, ConvKind, Real};
+use crate::stencil::Stencil;
 
 /// Waits for a future the backend has already completed (NdArray reads are synchronous).
 fn ready<F: Future>(f: F) -> F::Output {
@@ -38,73 +37,282 @@ fn ready<F: Future>(f: F) -> F::Output {
     }
 }
 
-/// Backends with a fused tap accumulation.
+/// Backends with the fused continuous convolution.
 #[allow(deprecated)]
 #[backend_extension(NdArray, Autodiff)]
-pub trait TapsBackend: Backend {
-    /// `x` `[R_in, C]` → `[R_out, C]` through the operator (`adjoint`: through its transpose).
-    fn taps_apply(x: FloatTensor<Self>, op: Arc<TapOperator>, adjoint: bool) -> FloatTensor<Self>;
+pub trait FusedConvBackend: Backend {
+    /// `features` `[M, Cin]`, `kernel` `[K·Cin, Cout]` → `[N, Cout]` over `stencil`.
+    fn fused_conv(
+        features: FloatTensor<Self>,
+        kernel: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self>;
+    /// `∂L/∂features` `[M, Cin]` from `grad` `[N, Cout]`.
+    fn fused_conv_grad_features(
+        kernel: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self>;
+    /// `∂L/∂kernel` `[K·Cin, Cout]` from `grad` `[N, Cout]`.
+    fn fused_conv_grad_kernel(
+        features: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self>;
+}
+
+/// A rank-2 NdArray tensor's values and shape, read in the dtype the kernel runs in.
+struct Host {
+    data: TensorData,
+    rows: usize,
+    cols: usize,
+}
+
+fn host(t: FloatTensor<NdArray>, what: &str) -> Host {
+    let data = ready(NdArray::float_into_data(t)).expect("NdArray tensor read");
+    let shape = data.shape().to_vec();
+    assert_eq!(shape.len(), 2, "fused conv: {what} must be rank 2, got shape {shape:?}");
+    Host { data, rows: shape[0], cols: shape[1] }
+}
+
+/// Runs `f` on the values of `inputs` in f64 if the first is f64, else in f32, and wraps the
+/// result `[rows, cols]` as an NdArray tensor on `device`.
+fn run(
+    inputs: Vec<Host>,
+    shape: [usize; 2],
+    device: &<FloatTensor<NdArray> as TensorMetadata>::Device,
+    f32_op: impl FnOnce(&[Vec<f32>]) -> Vec<f32>,
+    f64_op: impl FnOnce(&[Vec<f64>]) -> Vec<f64>,
+) -> FloatTensor<NdArray> {
+    let out = if inputs.first().is_some_and(|h| h.data.dtype() == DType::F64) {
+        let vals: Vec<Vec<f64>> = inputs.into_iter().map(|h| values::<f64>(h.data)).collect();
+        TensorData::new(f64_op(&vals), shape)
+    } else {
+        let vals: Vec<Vec<f32>> = inputs.into_iter().map(|h| values::<f32>(h.data)).collect();
+        TensorData::new(f32_op(&vals), shape)
+    };
+    NdArray::float_from_data(out, device)
+}
+
+fn values<T: Real + burn::tensor::Element>(data: TensorData) -> Vec<T> {
+    data.convert::<T>().into_vec::<T>().expect("converted float data")
 }
 
 #[allow(deprecated)]
-impl TapsBackend for NdArray {
-    fn taps_apply(x: FloatTensor<Self>, op: Arc<TapOperator>, adjoint: bool) -> FloatTensor<Self> {
-        let device = x.device();
-        let data = ready(NdArray::float_into_data(x)).expect("NdArray tensor read");
-        let shape: Vec<usize> = data.shape().to_vec();
-        assert_eq!(shape.len(), 2, "taps_apply takes a rank-2 tensor");
-        let (rows, c) = (shape[0], shape[1]);
-        let groups = op.groups(adjoint);
-        let want_rows = groups_in_rows(&op, adjoint);
-        assert_eq!(rows, want_rows, "taps_apply: input has {rows} rows, the operator expects {want_rows}");
-        let out = match data.dtype() {
-            DType::F64 => {
-                let x: Vec<f64> = data.try_into_vec::<f64>().expect("f64 data");
-                TensorData::new(groups.apply(&x, c), [groups.out_rows(), c])
-            }
-            _ => {
-                let x: Vec<f32> = data.convert::<f32>().try_into_vec::<f32>().expect("f32 data");
-                TensorData::new(groups.apply(&x, c), [groups.out_rows(), c])
-            }
-        };
-        NdArray::float_from_data(out, &device)
+impl FusedConvBackend for NdArray {
+    fn fused_conv(
+        features: FloatTensor<Self>,
+        kernel: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self> {
+        let device = features.device();
+        let (f, w) = (host(features, "features"), host(kernel, "kernel"));
+        let (cin, cout) = (f.cols, w.cols);
+        let st = &*stencil;
+        run(
+            vec![f, w],
+            [st.num_queries, cout],
+            &device,
+            |v| conv_kernel::forward(st, &v[0], &v[1], cin, cout, kind),
+            |v| conv_kernel::forward(st, &v[0], &v[1], cin, cout, kind),
+        )
+    }
+
+    fn fused_conv_grad_features(
+        kernel: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self> {
+        let device = kernel.device();
+        let (w, g) = (host(kernel, "kernel"), host(grad, "gradient"));
+        let (cout, cin) = (w.cols, w.rows / stencil.kernel_volume);
+        let st = &*stencil;
+        run(
+            vec![w, g],
+            [st.num_sources, cin],
+            &device,
+            |v| conv_kernel::grad_features(st, &v[0], &v[1], cin, cout, kind),
+            |v| conv_kernel::grad_features(st, &v[0], &v[1], cin, cout, kind),
+        )
+    }
+
+    fn fused_conv_grad_kernel(
+        features: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self> {
+        let device = features.device();
+        let (f, g) = (host(features, "features"), host(grad, "gradient"));
+        let (cin, cout) = (f.cols, g.cols);
+        let st = &*stencil;
+        run(
+            vec![f, g],
+            [st.kernel_volume * cin, cout],
+            &device,
+            |v| conv_kernel::grad_kernel(st, &v[0], &v[1], cin, cout, kind),
+            |v| conv_kernel::grad_kernel(st, &v[0], &v[1], cin, cout, kind),
+        )
     }
 }
 
-/// Rows of the input of one direction: the forward's output rows for the adjoint.
-fn groups_in_rows(op: &TapOperator, adjoint: bool) -> usize {
-    if adjoint {
-        op.forward.out_rows()
-    } else {
-        op.in_rows
-    }
-}
-
-impl<B: Backend + TapsBackend, C: CheckpointStrategy> TapsBackend for Autodiff<B, C> {
-    fn taps_apply(x: FloatTensor<Self>, op: Arc<TapOperator>, adjoint: bool) -> FloatTensor<Self> {
+impl<B: Backend + FusedConvBackend, C: CheckpointStrategy> FusedConvBackend for Autodiff<B, C> {
+    fn fused_conv(
+        features: FloatTensor<Self>,
+        kernel: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self> {
         #[derive(Debug)]
-        struct TapsBackward;
+        struct ConvBackward;
 
-        impl<B: Backend + TapsBackend> Backward<B, 1> for TapsBackward {
-            type State = (Arc<TapOperator>, bool);
+        impl<B: Backend + FusedConvBackend> Backward<B, 2> for ConvBackward {
+            /// The stencil, the kind, and the inputs each gradient needs (the other one's).
+            type State = (Arc<Stencil>, ConvKind, FloatTensor<B>, FloatTensor<B>);
 
-            fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
-                let (op, adjoint) = ops.state;
-                unary::<B, _>(ops.parents, ops.node, grads, |grad| B::taps_apply(grad, op, !adjoint));
+            fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+                let (stencil, kind, features, kernel) = ops.state;
+                let grad = grads.consume::<B>(&ops.node);
+                let [node_f, node_w] = ops.parents;
+                if let Some(node) = node_w {
+                    let dw = B::fused_conv_grad_kernel(features, grad.clone(), stencil.clone(), kind);
+                    grads.register::<B>(node.id, dw);
+                }
+                if let Some(node) = node_f {
+                    let df = B::fused_conv_grad_features(kernel, grad, stencil, kind);
+                    grads.register::<B>(node.id, df);
+                }
             }
         }
 
-        let node = x.node();
-        let out = B::taps_apply(x.into_primitive(), op.clone(), adjoint);
-        match TapsBackward.prepare::<C>([node]).compute_bound().stateful() {
-            OpsKind::Tracked(prep) => prep.finish((op, adjoint), out),
+        let (f, node_f) = features.into_parts();
+        let (w, node_w) = kernel.into_parts();
+        let out = B::fused_conv(f.clone(), w.clone(), stencil.clone(), kind);
+        match ConvBackward.prepare::<C>([node_f, node_w]).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => prep.finish((stencil, kind, f, w), out),
             OpsKind::UnTracked(prep) => prep.finish(out),
         }
     }
+
+    fn fused_conv_grad_features(
+        kernel: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self> {
+        // Second derivatives are not needed by any of our losses: constants here.
+        let out = B::fused_conv_grad_features(kernel.into_primitive(), grad.into_primitive(), stencil, kind);
+        <Autodiff<B, C> as AutodiffBackend>::from_inner(out)
+    }
+
+    fn fused_conv_grad_kernel(
+        features: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        stencil: Arc<Stencil>,
+        kind: ConvKind,
+    ) -> FloatTensor<Self> {
+        let out = B::fused_conv_grad_kernel(features.into_primitive(), grad.into_primitive(), stencil, kind);
+        <Autodiff<B, C> as AutodiffBackend>::from_inner(out)
+    }
 }
 
-/// `x` `[R_in, C]` through the operator on any device whose backend implements the extension
-/// (NdArray, with or without autodiff).
-pub fn taps_apply(x: Tensor<2>, op: Arc<TapOperator>, adjoint: bool) -> Tensor<2> {
-    Tensor::from_dispatch(<Dispatch as TapsBackend>::taps_apply(x.into_dispatch(), op, adjoint))
+/// The fused convolution on any device whose backend implements the extension (NdArray, with
+/// or without autodiff): `features` `[M, Cin]`, `kernel` `[K, Cin, Cout]` → `[N, Cout]`.
+pub fn conv(features: Tensor<2>, kernel: Tensor<3>, stencil: Arc<Stencil>, kind: ConvKind) -> Tensor<2> {
+    let [kv, cin, cout] = kernel.dims();
+    let kernel = kernel.reshape([kv * cin, cout]);
+    Tensor::from_dispatch(<Dispatch as FusedConvBackend>::fused_conv(
+        features.into_dispatch(),
+        kernel.into_dispatch(),
+        stencil,
+        kind,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use burn::tensor::{DType, Device};
+
+    use crate::ascc::{ascc, AsccConfig};
+    use crate::cconv::{cconv, CConvConfig};
+    use crate::neighbors::fixed_radius_search;
+    use crate::stencil::{DeviceStencil, IndexMode, Stencil};
+    use crate::testing::*;
+
+    /// Output, ∂features and ∂kernel of one layer call in `mode` (f32, autodiff NdArray).
+    fn run(
+        st: &Arc<Stencil>,
+        mode: IndexMode,
+        f: &[f64],
+        k: &[f64],
+        shape: ([usize; 2], [usize; 5]),
+        ascc_layer: bool,
+    ) -> [Vec<f64>; 3] {
+        #[allow(deprecated)]
+        let ad = Device::ndarray().autodiff();
+        let s = DeviceStencil::new(st.clone(), &ad, DType::F32).with_index_mode(mode);
+        let ft = from_values(f.to_vec(), shape.0, &ad, DType::F32).require_grad();
+        let kt = from_values(k.to_vec(), shape.1, &ad, DType::F32).require_grad();
+        let out =
+            if ascc_layer { ascc(ft.clone(), kt.clone(), &s) } else { cconv(ft.clone(), kt.clone(), None, &s, false) };
+        let o = values(out.clone());
+        let weights =
+            from_values((0..o.len()).map(|x| ((x * 7919) % 13) as f64 - 6.0).collect(), out.dims(), &ad, DType::F32);
+        let grads = (out * weights).sum().backward();
+        [o, values(ft.grad(&grads).unwrap()), values(kt.grad(&grads).unwrap())]
+    }
+
+    /// The fused kernel equals the generic tensor-op path (forward and both gradients) to 1e-6
+    /// normwise in f32, for CConv (both layouts, 1D/2D/3D, more queries than sources) and ASCC.
+    #[test]
+    fn fused_equals_the_generic_path() {
+        let mut r = rng(31);
+        for dims in 1..=3 {
+            let (kc, ka) = match dims {
+                1 => ([1, 8, 1], [1, 8, 1]),
+                2 => ([1, 8, 8], [1, 8, 8]),
+                _ => ([4, 4, 4], [6, 6, 6]),
+            };
+            let (m, n, rad) = (400, 500, 0.1);
+            let side = side_for(m, dims, rad, 25.0);
+            let data = uniform(&mut r, m, dims, side);
+            let queries = uniform(&mut r, n, dims, side);
+            for &(cin, cout) in &[(3usize, 8usize), (16, 3)] {
+                let mut cfg = CConvConfig::new(cin, cout, rad);
+                cfg.kernel_size = kc;
+                let st = Arc::new(cfg.stencil(fixed_radius_search(&data, &queries, rad, false).unwrap()));
+                let kv: usize = kc.iter().product();
+                let f: Vec<f64> = values(normal_tensor(&mut r, vec![m, cin], &Device::ndarray(), DType::F64));
+                let k: Vec<f64> = values(normal_tensor(&mut r, vec![kv * cin, cout], &Device::ndarray(), DType::F64));
+                let shape = ([m, cin], [kc[0], kc[1], kc[2], cin, cout]);
+                let a = run(&st, IndexMode::Fused, &f, &k, shape, false);
+                let b = run(&st, IndexMode::Select, &f, &k, shape, false);
+                for (what, x, y) in [("output", &a[0], &b[0]), ("∂features", &a[1], &b[1]), ("∂kernel", &a[2], &b[2])]
+                {
+                    let e = normwise(x, y);
+                    assert!(e < 1e-6, "CConv {dims}D {cin}->{cout}: {what} differs by {e:e}");
+                }
+            }
+            let mut cfg = AsccConfig::new(4, 3, rad);
+            cfg.kernel_size = ka;
+            let st = Arc::new(cfg.stencil(fixed_radius_search(&data, &data, rad, true).unwrap()));
+            let kv: usize = ka.iter().product();
+            let f = values(normal_tensor(&mut r, vec![m, 4], &Device::ndarray(), DType::F64));
+            let k = values(normal_tensor(&mut r, vec![kv * 4, 3], &Device::ndarray(), DType::F64));
+            let shape = ([m, 4], [ka[0], ka[1], ka[2], 4, 3]);
+            let a = run(&st, IndexMode::Fused, &f, &k, shape, true);
+            let b = run(&st, IndexMode::Select, &f, &k, shape, true);
+            for (what, x, y) in [("output", &a[0], &b[0]), ("∂features", &a[1], &b[1]), ("∂kernel", &a[2], &b[2])] {
+                let e = normwise(x, y);
+                assert!(e < 1e-6, "ASCC {dims}D: {what} differs by {e:e}");
+            }
+        }
+    }
 }

@@ -93,7 +93,7 @@ impl StepGraph {
     fn stencil_with(
         &mut self,
         key: String,
-        build: impl FnOnce(&NeighborList) -> Stencil,
+        build: impl FnOnce(Arc<NeighborList>) -> Stencil,
         list: (usize, usize, f32, bool),
     ) -> Result<Arc<DeviceStencil>, NeighborError> {
         if let Some(s) = self.stencils.get(&key) {
@@ -101,7 +101,7 @@ impl StepGraph {
         }
         let nl = self.neighbors(list.0, list.1, list.2, list.3)?;
         let t0 = Instant::now();
-        let st = Arc::new(DeviceStencil::new(build(&nl), &self.device, DType::F32));
+        let st = Arc::new(DeviceStencil::new(build(nl), &self.device, DType::F32));
         self.timings.stencils += t0.elapsed();
         self.stencils.insert(key, st.clone());
         Ok(st)

@@ -5,10 +5,11 @@
 //! antisymmetric continuous convolution ([`ascc::Ascc`]) that makes learned position
 //! corrections conserve linear momentum exactly (Prantl et al., NeurIPS 2022).
 //!
-//! Data path of a layer: [`neighbors::fixed_radius_search`] → [`stencil::Stencil`] (per-edge
-//! interpolation taps, CPU) → [`stencil::DeviceStencil`] (the taps as tensors on a device) →
-//! [`cconv::cconv`] / [`ascc::ascc`] (accumulate + GEMM in Burn tensor ops, differentiable on
-//! every backend).
+//! Data path of a layer: [`neighbors::fixed_radius_search`] → [`stencil::Stencil`] (the list
+//! under one filter geometry, CPU) → [`stencil::DeviceStencil`] (prepared for a device) →
+//! [`cconv::cconv`] / [`ascc::ascc`]: on NdArray the fused kernel ([`conv_kernel`], a Burn
+//! backend extension in [`fused`]: taps computed per edge inside the kernel, one GEMM per
+//! block), elsewhere accumulate + GEMM in Burn tensor ops; differentiable on every backend.
 //!
 //! On top: [`voxel`] resampling, the per-step [`graph::StepGraph`] (lists and stencils shared by
 //! every layer of a step), the [`network::Network`] (the hierarchical ASCC network of DMCF, its
@@ -20,6 +21,7 @@
 
 pub mod ascc;
 pub mod cconv;
+pub mod conv_kernel;
 pub mod device;
 pub mod error;
 pub mod filter;
@@ -30,7 +32,6 @@ pub mod neighbors;
 pub mod network;
 pub mod simulator;
 pub mod stencil;
-pub mod taps;
 #[cfg(test)]
 pub(crate) mod testing;
 pub mod voxel;

@@ -125,29 +125,45 @@ pub fn flat_axes(data: &[Point], queries: &[Point]) -> [bool; 3] {
     flat
 }
 
-/// Candidates within `r2_wide` of every query from a k-d tree over the `K` axes `axes` only.
-fn tree_candidates<const K: usize>(
-    data: &[Point],
-    queries: &[Point],
+/// A k-d tree over the `K` axes `axes` of the data points only.
+struct AxisTree<const K: usize> {
+    tree: ImmutableKdTree<f32, K>,
     axes: [usize; K],
-    r2_wide: f32,
-) -> Result<Vec<Vec<u32>>, NeighborError> {
-    let project = |p: &Point| -> [f32; K] { axes.map(|a| p[a]) };
-    let pts: Vec<[f32; K]> = data.iter().map(project).collect();
-    let tree: ImmutableKdTree<f32, K> =
-        ImmutableKdTree::new_from_slice(&pts).map_err(|e| NeighborError::Tree(format!("{e:?}")))?;
-    Ok(queries
-        .par_iter()
-        .map(|x| {
-            tree.query(&project(x))
-                .within::<SquaredEuclidean<f32>>(r2_wide)
-                .unsorted()
-                .execute()
-                .into_iter()
-                .map(|n| n.item)
-                .collect()
-        })
-        .collect())
+}
+
+impl<const K: usize> AxisTree<K> {
+    fn new(data: &[Point], axes: [usize; K]) -> Result<Self, NeighborError> {
+        let pts: Vec<[f32; K]> = data.iter().map(|p| axes.map(|a| p[a])).collect();
+        let tree = ImmutableKdTree::new_from_slice(&pts).map_err(|e| NeighborError::Tree(format!("{e:?}")))?;
+        Ok(AxisTree { tree, axes })
+    }
+
+    /// Appends to `out` every data point within `r2` of `x` (in the tree's own arithmetic).
+    fn find(&self, x: &Point, r2: f32, out: &mut Vec<u32>) {
+        let q = self.axes.map(|a| x[a]);
+        out.extend(
+            self.tree.query(&q).within::<SquaredEuclidean<f32>>(r2).unsorted().execute().into_iter().map(|n| n.item),
+        );
+    }
+}
+
+/// Candidate finder over the non-flat axes (none: every point is a candidate).
+enum Finder {
+    All(u32),
+    D1(AxisTree<1>),
+    D2(AxisTree<2>),
+    D3(AxisTree<3>),
+}
+
+impl Finder {
+    fn find(&self, x: &Point, r2: f32, out: &mut Vec<u32>) {
+        match self {
+            Finder::All(m) => out.extend(0..*m),
+            Finder::D1(t) => t.find(x, r2, out),
+            Finder::D2(t) => t.find(x, r2, out),
+            Finder::D3(t) => t.find(x, r2, out),
+        }
+    }
 }
 
 /// Fixed-radius search of `data` around every point of `queries`.
@@ -178,40 +194,68 @@ pub fn fixed_radius_search_in(
 ) -> Result<NeighborList, NeighborError> {
     check_inputs(data, queries, radius)?;
     let r2 = radius * radius;
-    let per_query: Vec<Vec<u32>> = if data.is_empty() {
-        vec![Vec::new(); queries.len()]
-    } else {
-        // The tree computes distances its own way; widen its radius so that no point our exact
-        // test accepts is missed, then filter exactly below.
-        let r2_wide = r2 * (1.0 + 1e-5) + f32::MIN_POSITIVE;
-        let flat = if reduce_flat_axes { flat_axes(data, queries) } else { [false; 3] };
-        let axes: Vec<usize> = (0..3).filter(|&a| !flat[a]).collect();
-        let candidates = match axes[..] {
-            [] => vec![(0..data.len() as u32).collect(); queries.len()],
-            [a] => tree_candidates(data, queries, [a], r2_wide)?,
-            [a, b] => tree_candidates(data, queries, [a, b], r2_wide)?,
-            _ => tree_candidates(data, queries, [0, 1, 2], r2_wide)?,
-        };
-        candidates
-            .into_par_iter()
-            .zip(queries.par_iter())
-            .map(|(found, x)| {
-                let mut keep: Vec<u32> = found
-                    .into_iter()
-                    .filter(|&j| {
-                        let p = &data[j as usize];
-                        if ignore_query_point && p == x {
-                            return false;
-                        }
-                        rel_and_dist2(p, x).1 <= r2
-                    })
-                    .collect();
-                keep.sort_unstable();
-                keep
-            })
-            .collect()
+    if data.is_empty() {
+        return Ok(assemble(data, queries, radius, ignore_query_point, vec![Vec::new(); queries.len()]));
+    }
+    // The tree computes distances its own way; widen its radius so that no point our exact test
+    // accepts is missed, then filter exactly below.
+    let r2_wide = r2 * (1.0 + 1e-5) + f32::MIN_POSITIVE;
+    let flat = if reduce_flat_axes { flat_axes(data, queries) } else { [false; 3] };
+    let axes: Vec<usize> = (0..3).filter(|&a| !flat[a]).collect();
+    let finder = match axes[..] {
+        [] => Finder::All(data.len() as u32),
+        [a] => Finder::D1(AxisTree::new(data, [a])?),
+        [a, b] => Finder::D2(AxisTree::new(data, [a, b])?),
+        _ => Finder::D3(AxisTree::new(data, [0, 1, 2])?),
     };
-    Ok(assemble(data, queries, radius, ignore_query_point, per_query))
+    // Blocks of queries in parallel, each writing its own flat runs (no per-query vectors
+    // survive), then one concatenation.
+    const BLOCK: usize = 512;
+    let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<Point>, Vec<f32>)> = queries
+        .par_chunks(BLOCK)
+        .map(|block| {
+            let (mut counts, mut indices, mut rel, mut dist2) =
+                (Vec::with_capacity(block.len()), vec![], vec![], vec![]);
+            let mut found = Vec::new();
+            for x in block {
+                found.clear();
+                finder.find(x, r2_wide, &mut found);
+                found.retain(|&j| {
+                    let p = &data[j as usize];
+                    !(ignore_query_point && p == x) && rel_and_dist2(p, x).1 <= r2
+                });
+                found.sort_unstable();
+                for &j in &found {
+                    let (d, d2) = rel_and_dist2(&data[j as usize], x);
+                    rel.push(d);
+                    dist2.push(d2);
+                }
+                indices.extend_from_slice(&found);
+                counts.push(found.len());
+            }
+            (counts, indices, rel, dist2)
+        })
+        .collect();
+    let total: usize = blocks.iter().map(|b| b.1.len()).sum();
+    let mut nl = NeighborList {
+        radius,
+        ignore_query_point,
+        num_data: data.len(),
+        offsets: Vec::with_capacity(queries.len() + 1),
+        indices: Vec::with_capacity(total),
+        rel: Vec::with_capacity(total),
+        dist2: Vec::with_capacity(total),
+    };
+    nl.offsets.push(0);
+    for (counts, indices, rel, dist2) in blocks {
+        for c in counts {
+            nl.offsets.push(nl.offsets.last().unwrap() + c);
+        }
+        nl.indices.extend(indices);
+        nl.rel.extend(rel);
+        nl.dist2.extend(dist2);
+    }
+    Ok(nl)
 }
 
 /// O(N·M) reference search with the same inclusion test; for tests and tiny sets.

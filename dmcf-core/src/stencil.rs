@@ -1,12 +1,17 @@
 //! The layer data path: neighbour CSR → per-edge interpolation taps → accumulate → GEMM.
 //!
-//! A [`Stencil`] is the CPU-side list of *taps*: for every (query `i`, neighbour `j`) edge and
-//! every kernel cell `k` the edge touches, the weight `window(|d|²/R²) · interp_k(d)`. It
-//! depends only on geometry (positions carry no gradient), so it is built once per step per
-//! (neighbour list, filter geometry, window) and shared by every layer with that geometry.
-//! A [`DeviceStencil`] holds the same taps as Burn tensors on one device.
+//! A [`Stencil`] is one neighbour list seen through one filter geometry and window: for every
+//! (query `i`, neighbour `j`) edge and every kernel cell `k` the edge touches, a *tap* of weight
+//! `window(|d|²/R²) · interp_k(d)`. Taps depend only on geometry (positions carry no gradient),
+//! so a stencil is built once per step per (neighbour list, filter geometry, window) and shared
+//! by every layer with that geometry. Building one is cheap: it holds the list and the
+//! per-query window sums; the taps themselves are
+//! - computed on the fly, edge by edge, inside the fused kernel ([`crate::conv_kernel`], the
+//!   NdArray path), or
+//! - materialised once as a [`TapList`] (four `[T]` arrays) for the generic tensor-op paths.
 //!
-//! The convolution itself ([`conv_taps`]) is written in plain Burn tensor ops so it runs and
+//! A [`DeviceStencil`] prepares a stencil for one device. The generic convolution
+//! ([`conv_taps`] on non-fused modes) is written in plain Burn tensor ops so it runs and
 //! differentiates on every backend:
 //! - *im2col* (`Cin ≤ Cout`): `A[i·K + k, :] += w · f[j, :]`, then `out = A[N, K·Cin] · W[K·Cin, Cout]`;
 //! - *transposed* (`Cin > Cout`): `H = f · W'[Cin, K·Cout]`, then `out[i, :] += w · H[j·K + k, :]`.
@@ -19,12 +24,12 @@ use std::sync::{Arc, OnceLock};
 use burn::tensor::{DType, Device, IndexingUpdateOp, Int, Tensor, TensorData};
 use rayon::prelude::*;
 
-use crate::filter::{FilterGeometry, Window};
+use crate::conv_kernel::ConvKind;
+use crate::filter::{FilterGeometry, TapBatch, Taps, Window, LANES};
 use crate::neighbors::NeighborList;
-use crate::taps::{TapLayout, TapOperator};
 
-/// Interpolation taps of one neighbour list under one filter geometry (CPU).
-#[derive(Debug, Clone)]
+/// One neighbour list under one filter geometry and window (CPU).
+#[derive(Debug)]
 pub struct Stencil {
     /// Number of query (output) points N.
     pub num_queries: usize,
@@ -32,7 +37,50 @@ pub struct Stencil {
     pub num_sources: usize,
     /// Number of kernel cells K = Kz·Ky·Kx.
     pub kernel_volume: usize,
-    /// `[T]` query row of each tap (taps are grouped by query, ascending).
+    /// The edges.
+    pub neighbors: Arc<NeighborList>,
+    pub geometry: FilterGeometry,
+    pub window: Window,
+    /// Edges `(i, j)` with `j < i` use the point reflection of the taps of `(j, i)`
+    /// (see [`Stencil::new_mirrored`]).
+    pub mirrored: bool,
+    /// `[N]` sum of the window over each query's neighbours (the `normalize` divisor).
+    pub importance_sum: Vec<f32>,
+    taps: OnceLock<TapList>,
+    reverse: OnceLock<ReverseEdges>,
+}
+
+/// Iterator of [`Stencil::tap_batches`]. A plain struct (not a closure) so that `next`
+/// inlines into callers compiled with wider vector instructions.
+pub struct TapBatches<'a> {
+    stencil: &'a Stencil,
+    query: usize,
+    next: usize,
+    end: usize,
+}
+
+impl Iterator for TapBatches<'_> {
+    type Item = (usize, usize, TapBatch);
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.next >= self.end {
+            return None;
+        }
+        let (e0, n) = (self.next, LANES.min(self.end - self.next));
+        self.next += n;
+        let mut edge = [e0; LANES];
+        for (l, e) in edge.iter_mut().enumerate().take(n) {
+            *e = e0 + l;
+        }
+        Some((e0, n, self.stencil.taps_batch(&[self.query; LANES], &edge, n)))
+    }
+}
+
+/// Every tap of a stencil as flat arrays (the generic paths' input), grouped by query.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TapList {
+    /// `[T]` query row of each tap (ascending).
     pub query: Vec<u32>,
     /// `[T]` data row of each tap.
     pub source: Vec<u32>,
@@ -40,28 +88,41 @@ pub struct Stencil {
     pub cell: Vec<u32>,
     /// `[T]` window · interpolation weight.
     pub weight: Vec<f32>,
-    /// `[N]` sum of the window over each query's neighbours (the `normalize` divisor).
-    pub importance_sum: Vec<f32>,
-    /// The fused operators of the two layouts, built on first use.
-    operators: [OnceLock<Arc<TapOperator>>; 2],
+}
+
+/// The edges grouped by data point (a CSR transpose), for gradients gathered per source row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReverseEdges {
+    /// `[M + 1]` start of each data point's run.
+    pub offsets: Vec<usize>,
+    /// `[E]` query of each edge (ascending within a run).
+    pub query: Vec<u32>,
+    /// `[E]` edge id in the forward list.
+    pub edge: Vec<u32>,
 }
 
 impl PartialEq for Stencil {
     fn eq(&self, o: &Self) -> bool {
-        (self.num_queries, self.num_sources, self.kernel_volume) == (o.num_queries, o.num_sources, o.kernel_volume)
-            && self.query == o.query
-            && self.source == o.source
-            && self.cell == o.cell
-            && self.weight == o.weight
-            && self.importance_sum == o.importance_sum
+        (self.num_queries, self.num_sources, self.kernel_volume, self.mirrored)
+            == (o.num_queries, o.num_sources, o.kernel_volume, o.mirrored)
+            && self.geometry == o.geometry
+            && self.window == o.window
+            && (Arc::ptr_eq(&self.neighbors, &o.neighbors) || self.neighbors == o.neighbors)
+    }
+}
+
+/// Lets tests and small callers pass a borrowed list (copied once).
+impl From<&NeighborList> for Arc<NeighborList> {
+    fn from(nl: &NeighborList) -> Self {
+        Arc::new(nl.clone())
     }
 }
 
 impl Stencil {
-    /// Taps of every edge of `neighbors` under `geometry`, weighted by `window(|d|² / R²)` with R
-    /// the search radius. Parallel over queries.
-    pub fn new(neighbors: &NeighborList, geometry: &FilterGeometry, window: Window) -> Self {
-        Self::build(neighbors, geometry, window, false)
+    /// The stencil of every edge of `neighbors` under `geometry`, weighted by
+    /// `window(|d|² / R²)` with R the search radius.
+    pub fn new(neighbors: impl Into<Arc<NeighborList>>, geometry: &FilterGeometry, window: Window) -> Self {
+        Self::build(neighbors.into(), geometry, window, false)
     }
 
     /// Like [`Stencil::new`] for a point set with itself, with the taps of every edge `(i, j)`,
@@ -69,89 +130,211 @@ impl Stencil {
     /// same weight. For an odd mapping and linear interpolation this is what exact arithmetic
     /// gives anyway; doing it explicitly makes an antisymmetric kernel see `G(d_ji) = −G(d_ij)`
     /// bit for bit, so the ASCC's momentum error is summation round-off only.
-    pub fn new_mirrored(neighbors: &NeighborList, geometry: &FilterGeometry, window: Window) -> Self {
+    pub fn new_mirrored(neighbors: impl Into<Arc<NeighborList>>, geometry: &FilterGeometry, window: Window) -> Self {
+        let neighbors = neighbors.into();
         assert_eq!(neighbors.num_data, neighbors.num_queries(), "a mirrored stencil needs one point set");
         Self::build(neighbors, geometry, window, true)
     }
 
-    fn build(neighbors: &NeighborList, geometry: &FilterGeometry, window: Window, mirrored: bool) -> Self {
+    fn build(neighbors: Arc<NeighborList>, geometry: &FilterGeometry, window: Window, mirrored: bool) -> Self {
         let r2 = neighbors.radius * neighbors.radius;
-        let last_cell = geometry.volume() as u32 - 1;
-        let n = neighbors.num_queries();
-        const BLOCK: usize = 512;
-        let blocks: Vec<_> = (0..n.div_ceil(BLOCK))
+        let importance_sum = (0..neighbors.num_queries())
             .into_par_iter()
-            .map(|b| {
-                let mut out = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-                for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
-                    let mut sum = 0.0f32;
-                    for e in neighbors.range(i) {
-                        let importance = window.eval(neighbors.dist2[e] / r2);
-                        sum += importance;
-                        let j = neighbors.indices[e];
-                        let d = neighbors.rel[e];
-                        let mirror = mirrored && (j as usize) < i;
-                        let taps = if mirror {
-                            geometry.taps([-d[0], -d[1], -d[2]], importance)
-                        } else {
-                            geometry.taps(d, importance)
-                        };
-                        for (cell, w) in taps.iter() {
-                            out.0.push(i as u32);
-                            out.1.push(j);
-                            out.2.push(if mirror { last_cell - cell } else { cell });
-                            out.3.push(w);
-                        }
-                    }
-                    out.4.push(sum);
-                }
-                out
-            })
+            .with_min_len(256)
+            .map(|i| neighbors.range(i).map(|e| window.eval(neighbors.dist2[e] / r2)).sum())
             .collect();
-        let total: usize = blocks.iter().map(|b| b.0.len()).sum();
-        let mut s = Stencil {
-            num_queries: n,
+        Stencil {
+            num_queries: neighbors.num_queries(),
             num_sources: neighbors.num_data,
             kernel_volume: geometry.volume(),
-            query: Vec::with_capacity(total),
-            source: Vec::with_capacity(total),
-            cell: Vec::with_capacity(total),
-            weight: Vec::with_capacity(total),
-            importance_sum: Vec::with_capacity(n),
-            operators: Default::default(),
-        };
-        for (q, src, cell, w, imp) in blocks {
-            s.query.extend(q);
-            s.source.extend(src);
-            s.cell.extend(cell);
-            s.weight.extend(w);
-            s.importance_sum.extend(imp);
+            neighbors,
+            geometry: *geometry,
+            window,
+            mirrored,
+            importance_sum,
+            taps: OnceLock::new(),
+            reverse: OnceLock::new(),
         }
-        s
     }
 
-    /// Number of taps T.
-    pub fn num_taps(&self) -> usize {
-        self.weight.len()
+    /// Number of edges E.
+    pub fn num_edges(&self) -> usize {
+        self.neighbors.num_edges()
     }
 
-    /// The fused host operator of these taps in `layout` (built once, then shared).
-    pub fn operator(&self, layout: TapLayout) -> Arc<TapOperator> {
-        let slot = match layout {
-            TapLayout::Im2col => &self.operators[0],
-            TapLayout::Transposed => &self.operators[1],
-        };
-        slot.get_or_init(|| Arc::new(TapOperator::new(self, layout))).clone()
+    /// The taps of edge `e` of query `i`, weights times the window.
+    #[inline(always)]
+    pub fn edge_taps(&self, i: usize, e: usize) -> Taps {
+        let nl = &*self.neighbors;
+        let r = nl.radius;
+        let importance = self.window.eval(nl.dist2[e] / (r * r));
+        let d = nl.rel[e];
+        if self.mirrored && (nl.indices[e] as usize) < i {
+            let mut t = self.geometry.taps([-d[0], -d[1], -d[2]], importance);
+            let last = self.kernel_volume as u32 - 1;
+            for c in &mut t.cell[..t.len] {
+                *c = last - *c;
+            }
+            t
+        } else {
+            self.geometry.taps(d, importance)
+        }
+    }
+
+    /// The taps of up to [`LANES`] edges `(query[l], edge[l])`, `l < n`, at once (lane-parallel;
+    /// each lane equal to [`Stencil::edge_taps`] bit for bit, zero weights kept).
+    #[inline(always)]
+    pub fn taps_batch(&self, query: &[usize; LANES], edge: &[usize; LANES], n: usize) -> TapBatch {
+        let nl = &*self.neighbors;
+        let r = nl.radius;
+        let mut d = [[0.0f32; 3]; LANES];
+        let mut scale = [0.0f32; LANES];
+        let mut mirror = [false; LANES];
+        for l in 0..n {
+            let e = edge[l];
+            scale[l] = self.window.eval(nl.dist2[e] / (r * r));
+            mirror[l] = self.mirrored && (nl.indices[e] as usize) < query[l];
+            let v = nl.rel[e];
+            d[l] = if mirror[l] { [-v[0], -v[1], -v[2]] } else { v };
+        }
+        let mut b = self.geometry.taps_batch(&d, &scale);
+        if self.mirrored {
+            let last = self.kernel_volume as u32 - 1;
+            for t in 0..b.corners {
+                for l in 0..LANES {
+                    if mirror[l] {
+                        b.cell[t][l] = last - b.cell[t][l];
+                    }
+                }
+            }
+        }
+        b
+    }
+
+    /// Query `i`'s edges in batches of [`LANES`]: `(first edge, lanes used, taps)`, in edge
+    /// order (the same taps as [`Stencil::edge_taps`], zero weights kept).
+    #[inline(always)]
+    pub fn tap_batches(&self, i: usize) -> TapBatches<'_> {
+        let range = self.neighbors.range(i);
+        TapBatches { stencil: self, query: i, next: range.start, end: range.end }
+    }
+
+    /// Calls `f(e, cell, w)` for every tap of query `i`'s edges `e`, weight `w ≠ 0`, edges in
+    /// order, taps of one edge in corner order.
+    #[inline(always)]
+    pub fn for_each_tap(&self, i: usize, mut f: impl FnMut(usize, u32, f32)) {
+        for (e0, n, b) in self.tap_batches(i) {
+            for l in 0..n {
+                for t in 0..b.corners {
+                    let w = b.weight[t][l];
+                    if w != 0.0 {
+                        f(e0 + l, b.cell[t][l], w);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Calls `f(i, cell, w)` for every tap of the edges `(i, j)` ending at data point `j`
+    /// (over [`Stencil::reverse`]), in the reversed list's order.
+    #[inline(always)]
+    pub fn for_each_tap_into(&self, j: usize, mut f: impl FnMut(usize, u32, f32)) {
+        let rev = self.reverse();
+        let (start, end) = (rev.offsets[j], rev.offsets[j + 1]);
+        let mut r0 = start;
+        while r0 < end {
+            let n = LANES.min(end - r0);
+            let (mut query, mut edge) = ([rev.query[r0] as usize; LANES], [rev.edge[r0] as usize; LANES]);
+            for l in 1..n {
+                query[l] = rev.query[r0 + l] as usize;
+                edge[l] = rev.edge[r0 + l] as usize;
+            }
+            let b = self.taps_batch(&query, &edge, n);
+            for l in 0..n {
+                for t in 0..b.corners {
+                    let w = b.weight[t][l];
+                    if w != 0.0 {
+                        f(query[l], b.cell[t][l], w);
+                    }
+                }
+            }
+            r0 += n;
+        }
+    }
+
+    /// Every tap as flat arrays, built on first use (the generic paths need them; the fused
+    /// kernel does not).
+    pub fn tap_list(&self) -> &TapList {
+        self.taps.get_or_init(|| {
+            const BLOCK: usize = 512;
+            let n = self.num_queries;
+            let blocks: Vec<TapList> = (0..n.div_ceil(BLOCK))
+                .into_par_iter()
+                .map(|b| {
+                    let mut out = TapList { query: vec![], source: vec![], cell: vec![], weight: vec![] };
+                    for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                        for e in self.neighbors.range(i) {
+                            for (cell, w) in self.edge_taps(i, e).iter() {
+                                out.query.push(i as u32);
+                                out.source.push(self.neighbors.indices[e]);
+                                out.cell.push(cell);
+                                out.weight.push(w);
+                            }
+                        }
+                    }
+                    out
+                })
+                .collect();
+            let mut all = TapList { query: vec![], source: vec![], cell: vec![], weight: vec![] };
+            for b in blocks {
+                all.query.extend(b.query);
+                all.source.extend(b.source);
+                all.cell.extend(b.cell);
+                all.weight.extend(b.weight);
+            }
+            all
+        })
+    }
+
+    /// The edges grouped by data point, built on first use (a counting sort; gradients of the
+    /// fused kernel's transposed layout need it).
+    pub fn reverse(&self) -> &ReverseEdges {
+        self.reverse.get_or_init(|| {
+            let nl = &*self.neighbors;
+            let m = self.num_sources;
+            let mut offsets = vec![0usize; m + 1];
+            for &j in &nl.indices {
+                offsets[j as usize + 1] += 1;
+            }
+            for j in 0..m {
+                offsets[j + 1] += offsets[j];
+            }
+            let mut next = offsets.clone();
+            let (mut query, mut edge) = (vec![0u32; nl.num_edges()], vec![0u32; nl.num_edges()]);
+            for i in 0..self.num_queries {
+                for e in nl.range(i) {
+                    let j = nl.indices[e] as usize;
+                    query[next[j]] = i as u32;
+                    edge[next[j]] = e as u32;
+                    next[j] += 1;
+                }
+            }
+            ReverseEdges { offsets, query, edge }
+        })
     }
 
     /// `[N, K]` row-major: per query, the sum of its taps' weights in each kernel cell
-    /// (`Σ_j a_ij · interp(d_ij)`, the geometry of the ASCC centre term).
+    /// (`Σ_j a_ij · interp(d_ij)`, the geometry of the ASCC centre term on the generic path).
     pub fn cell_sums(&self) -> Vec<f32> {
         let k = self.kernel_volume;
         let mut out = vec![0.0f32; self.num_queries * k];
-        for t in 0..self.num_taps() {
-            out[self.query[t] as usize * k + self.cell[t] as usize] += self.weight[t];
-        }
+        out.par_chunks_mut(k.max(1)).enumerate().with_min_len(64).for_each(|(i, row)| {
+            for e in self.neighbors.range(i) {
+                for (cell, w) in self.edge_taps(i, e).iter() {
+                    row[cell as usize] += w;
+                }
+            }
+        });
         out
     }
 }
@@ -159,8 +342,9 @@ impl Stencil {
 /// How the per-tap gather and scatter-add are executed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IndexMode {
-    /// The fused host kernel ([`crate::fused`]): one pass over the taps, no `[T, C]`
-    /// intermediate. NdArray only; the default there.
+    /// The fused host kernel ([`crate::conv_kernel`] behind [`crate::fused`]): taps computed
+    /// edge by edge inside the kernel, one GEMM per block of queries, no tap arrays and no
+    /// `[T, C]` intermediate. NdArray only; the default there.
     Fused,
     /// `select` / `select_assign(Add)` with 1D indices, in plain tensor ops.
     Select,
@@ -195,8 +379,8 @@ struct TapTensors {
 }
 
 /// A [`Stencil`] made ready for one device and float dtype. What a layer needs is built on first
-/// use and kept: the fused operators (NdArray) or the tap tensors (generic paths), and the ASCC's
-/// per-cell sums.
+/// use and kept: the tap tensors and the ASCC's per-cell sums (generic paths only; the fused
+/// kernel reads the host stencil directly).
 #[derive(Debug)]
 pub struct DeviceStencil {
     pub num_queries: usize,
@@ -223,7 +407,7 @@ fn float_tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device,
 
 impl DeviceStencil {
     /// Prepares `stencil` for `device` with float tensors of `dtype` (F32, or F64 for checks).
-    /// Pass an `Arc<Stencil>` to share the taps (and their fused operators) between devices.
+    /// Pass an `Arc<Stencil>` to share one stencil (and whatever it built) between devices.
     pub fn new(stencil: impl Into<Arc<Stencil>>, device: &Device, dtype: DType) -> Self {
         let stencil: Arc<Stencil> = stencil.into();
         let inv: Vec<f32> = stencil.importance_sum.iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
@@ -254,9 +438,14 @@ impl DeviceStencil {
         self
     }
 
-    /// Number of taps T.
-    pub fn num_taps(&self) -> usize {
-        self.host.num_taps()
+    /// Number of edges E.
+    pub fn num_edges(&self) -> usize {
+        self.host.num_edges()
+    }
+
+    /// The host stencil.
+    pub fn host(&self) -> &Arc<Stencil> {
+        &self.host
     }
 
     /// The device the layer runs on.
@@ -283,10 +472,11 @@ impl DeviceStencil {
     pub fn prepare(&self, cin: usize, cout: usize) {
         match self.index_mode {
             IndexMode::Fused => {
-                let op = self.operator(layout_for(cin, cout));
-                if self.device.is_autodiff() {
-                    // Gradients run through the adjoint.
-                    op.groups(true);
+                if self.device.is_autodiff()
+                    && crate::conv_kernel::layout(&self.host, cin, cout) == TapLayout::Transposed
+                {
+                    // Its gradients gather per source row.
+                    self.host.reverse();
                 }
             }
             _ => {
@@ -296,24 +486,20 @@ impl DeviceStencil {
     }
 
     fn tensors(&self) -> &TapTensors {
-        self.tensors.get_or_init(|| TapTensors {
-            query: int_tensor(&self.host.query, &self.device),
-            source: int_tensor(&self.host.source, &self.device),
-            cell: int_tensor(&self.host.cell, &self.device),
-            weight: float_tensor(self.host.weight.clone(), [self.num_taps(), 1], &self.device, self.dtype),
+        self.tensors.get_or_init(|| {
+            let taps = self.host.tap_list();
+            TapTensors {
+                query: int_tensor(&taps.query, &self.device),
+                source: int_tensor(&taps.source, &self.device),
+                cell: int_tensor(&taps.cell, &self.device),
+                weight: float_tensor(taps.weight.clone(), [taps.weight.len(), 1], &self.device, self.dtype),
+            }
         })
     }
 
-    fn operator(&self, layout: TapLayout) -> Arc<TapOperator> {
-        self.host.operator(layout)
-    }
-
-    /// Applies the taps in `layout` to `src`: im2col `[M, C] → [N·K, C]`, transposed
-    /// `[M·K, C] → [N, C]` (see [`crate::taps`]).
+    /// Applies the taps in `layout` to `src` with tensor ops: im2col `[M, C] → [N·K, C]`,
+    /// transposed `[M·K, C] → [N, C]`.
     fn accumulate(&self, src: Tensor<2>, layout: TapLayout) -> Tensor<2> {
-        if self.index_mode == IndexMode::Fused {
-            return crate::fused::taps_apply(src, self.operator(layout), false);
-        }
         let t = self.tensors();
         let k = self.kernel_volume as i64;
         let (src_idx, dst_idx, rows) = match layout {
@@ -330,7 +516,7 @@ impl DeviceStencil {
         let zeros = Tensor::<2>::zeros([rows, channels], (&src.device(), src.dtype()));
         match self.index_mode {
             IndexMode::GatherScatter => {
-                let n = self.num_taps();
+                let n = t.weight.dims()[0];
                 let expand = |idx: Tensor<1, Int>| idx.reshape([n, 1]).repeat_dim(1, channels);
                 let vals = src.gather(0, expand(src_idx)) * t.weight.clone();
                 zeros.scatter(0, expand(dst_idx), vals, IndexingUpdateOp::Add)
@@ -341,6 +527,15 @@ impl DeviceStencil {
             }
         }
     }
+}
+
+/// Which rows the taps connect.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TapLayout {
+    /// `[M, C] → [N·K, C]`: `A[i·K + k] += w · f[j]`.
+    Im2col,
+    /// `[M·K, C] → [N, C]`: `out[i] += w · H[j·K + k]`.
+    Transposed,
 }
 
 /// The cheaper layout for `cin → cout` channels: the per-tap work scales with the channels of
@@ -371,8 +566,11 @@ pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil
         stencil.num_sources
     );
     let n = stencil.num_queries;
-    if stencil.num_taps() == 0 {
+    if stencil.num_edges() == 0 {
         return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
+    }
+    if stencil.index_mode == IndexMode::Fused {
+        return crate::fused::conv(features, kernel, stencil.host().clone(), ConvKind::Plain);
     }
     if layout_for(cin, cout) == TapLayout::Im2col {
         // im2col: A[i·K + k, :] += w · f[j, :], then one GEMM.
@@ -406,9 +604,10 @@ mod tests {
 
     /// Taps of edge (i, j) as a sorted list of (cell, weight bits).
     fn taps_of(s: &Stencil, i: u32, j: u32) -> Vec<(u32, u32)> {
-        let mut v: Vec<_> = (0..s.num_taps())
-            .filter(|&t| s.query[t] == i && s.source[t] == j)
-            .map(|t| (s.cell[t], s.weight[t].to_bits()))
+        let t = s.tap_list();
+        let mut v: Vec<_> = (0..t.weight.len())
+            .filter(|&k| t.query[k] == i && t.source[k] == j)
+            .map(|k| (t.cell[k], t.weight[k].to_bits()))
             .collect();
         v.sort();
         v

@@ -1,0 +1,104 @@
+//! Seconds per step and peak memory of the trained 3D network (DMCF's published Liquid3d model,
+//! imported from `tests/fixtures/dmcf`) on a `block3d` scene of a given particle count:
+//!
+//! ```text
+//! cargo run --release --example network_scale -- --particles 100000 [--steps 3] [--threads 1] [--json]
+//! ```
+//!
+//! The block (lattice spacing 0.05 m, the model's particle radius 0.025 m) rests on the floor
+//! of a box twice its size (2 layers of wall particles), as `dmcf generate` builds it
+//! (`configs/data/block3d.toml`). Each step reports the neighbour search, the stencils (per-query
+//! window sums), the network's layers (the fused kernels, taps computed inside) and the
+//! integration; the peak resident memory (`VmHWM`) is read at the end. The network is the one
+//! trained on ~1-10k-particle scenes: a 1M block is ~1000× its training size.
+
+use std::time::Instant;
+
+use clap::Parser;
+use dmcf_core::device::{device, BackendKind};
+use dmcf_core::network::import::import_dmcf;
+use dmcf_core::network::{NetworkConfig, Preset};
+use dmcf_core::simulator::{rollout, Scene};
+use dmcf_data::scenes::{Block3d, Family};
+
+#[derive(Parser, Debug)]
+struct Args {
+    /// Fluid particles in the block.
+    #[arg(long, default_value_t = 100_000)]
+    particles: usize,
+    /// Steps to run (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    steps: usize,
+    /// Rayon threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Peak resident set size of this process, bytes (Linux `VmHWM`; 0 elsewhere).
+fn peak_rss() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
+fn f32s(v: &[[f64; 3]]) -> Vec<[f32; 3]> {
+    v.iter().map(|p| p.map(|c| c as f32)).collect()
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    if args.threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global()?;
+    }
+    let dev = device(BackendKind::Ndarray).map_err(anyhow::Error::msg)?;
+    let cfg = NetworkConfig::preset(Preset::Liquid3d);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let net = import_dmcf(&root.join("dmcf/liquid3d_weights.safetensors"), &cfg, &dev)?;
+
+    let t0 = Instant::now();
+    let family = Family::Block3d(Block3d { particles: args.particles, particle_radius: 0.025, drop_height: 0.0 });
+    let init = family.scene(0, 0);
+    let scene = Scene { boundary: f32s(&init.boundary), normals: f32s(&init.boundary_normals), gravity: cfg.gravity };
+    let (pos, vel) = (f32s(&init.pos), f32s(&init.vel));
+    let setup = t0.elapsed().as_secs_f64();
+
+    let mut lists = 0;
+    let times = rollout(&net, &scene, &pos, &vel, args.steps, &dev, |_, _, _, _| lists += 1)?;
+    let mut totals: Vec<f64> = times.iter().map(|t| t.total).collect();
+    totals.sort_by(f64::total_cmp);
+    let med = |f: &dyn Fn(&dmcf_core::simulator::StepTimes) -> f64| {
+        let mut v: Vec<f64> = times.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (search, stencils, integrate, network) =
+        (med(&|t| t.search), med(&|t| t.stencils), med(&|t| t.integrate), med(&|t| t.network()));
+    let step = totals[totals.len() / 2];
+    let rss = peak_rss() as f64 / (1u64 << 30) as f64;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "particles": pos.len(), "boundary": scene.boundary.len(), "steps": args.steps,
+                "threads": rayon::current_num_threads(), "setup_s": setup,
+                "step_s": step, "search_s": search, "stencils_s": stencils, "network_s": network,
+                "integrate_s": integrate, "peak_rss_gib": rss,
+            })
+        );
+    } else {
+        println!(
+            "{} fluid + {} wall particles, {} thread(s): {step:.2} s per step (median of {}; search {search:.2}, stencils {stencils:.3}, layers {network:.2}, integrate {integrate:.3}); peak RSS {rss:.2} GiB",
+            pos.len(),
+            scene.boundary.len(),
+            rayon::current_num_threads(),
+            args.steps
+        );
+    }
+    Ok(())
+}
