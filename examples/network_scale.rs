@@ -2,14 +2,16 @@
 //! imported from `tests/fixtures/dmcf`) on a `block3d` scene of a given particle count:
 //!
 //! ```text
-//! cargo run --release --example network_scale -- --particles 100000 [--steps 3] [--threads 1] [--json]
+//! cargo run --release --example network_scale -- --particles 100000 [--steps 3] [--threads 1] [--chunk ROWS] [--json]
 //! ```
 //!
 //! The block (lattice spacing 0.05 m, the model's particle radius 0.025 m) rests on the floor
 //! of a box twice its size (2 layers of wall particles), as `dmcf generate` builds it
 //! (`configs/data/block3d.toml`). Each step reports the neighbour search, the stencils (per-query
 //! window sums), the network's layers (the fused kernels, taps computed inside) and the
-//! integration; the peak resident memory (`VmHWM`) is read at the end. The network is the one
+//! integration; the peak resident memory (`VmHWM`) is read at the end. With `--chunk ROWS` the
+//! stencils are evaluated `ROWS` queries at a time (edges searched inside each layer and
+//! dropped: bounded memory; the search then counts as layer time). The network is the one
 //! trained on ~1-10k-particle scenes: a 1M block is ~1000× its training size.
 
 use std::time::Instant;
@@ -35,6 +37,9 @@ struct Args {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    /// Evaluate in chunks of this many queries (bounded edge memory; 0 = the whole scene).
+    #[arg(long, default_value_t = 0)]
+    chunk: usize,
 }
 
 /// Peak resident set size of this process, bytes (Linux `VmHWM`; 0 elsewhere).
@@ -59,8 +64,9 @@ fn main() -> anyhow::Result<()> {
     let dev = device(BackendKind::Ndarray).map_err(anyhow::Error::msg)?;
     let cfg = NetworkConfig::preset(Preset::Liquid3d);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
-    let net = import_dmcf(&root.join("dmcf/liquid3d_weights.safetensors"), &cfg, &dev)?;
+    let mut net = import_dmcf(&root.join("dmcf/liquid3d_weights.safetensors"), &cfg, &dev)?;
 
+    net.chunk_rows = (args.chunk > 0).then_some(args.chunk);
     let t0 = Instant::now();
     let family = Family::Block3d(Block3d { particles: args.particles, particle_radius: 0.025, drop_height: 0.0 });
     let init = family.scene(0, 0);
@@ -88,15 +94,16 @@ fn main() -> anyhow::Result<()> {
                 "particles": pos.len(), "boundary": scene.boundary.len(), "steps": args.steps,
                 "threads": rayon::current_num_threads(), "setup_s": setup,
                 "step_s": step, "search_s": search, "stencils_s": stencils, "network_s": network,
-                "integrate_s": integrate, "peak_rss_gib": rss,
+                "integrate_s": integrate, "peak_rss_gib": rss, "chunk": args.chunk,
             })
         );
     } else {
         println!(
-            "{} fluid + {} wall particles, {} thread(s): {step:.2} s per step (median of {}; search {search:.2}, stencils {stencils:.3}, layers {network:.2}, integrate {integrate:.3}); peak RSS {rss:.2} GiB",
+            "{} fluid + {} wall particles, {} thread(s), chunk {}: {step:.2} s per step (median of {}; search {search:.2}, stencils {stencils:.3}, layers {network:.2}, integrate {integrate:.3}); peak RSS {rss:.2} GiB",
             pos.len(),
             scene.boundary.len(),
             rayon::current_num_threads(),
+            args.chunk,
             args.steps
         );
     }

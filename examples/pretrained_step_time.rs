@@ -47,7 +47,10 @@ fn run(
         let e =
             got.iter().flatten().zip(&want[k * n * 3..(k + 1) * n * 3]).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         worst = worst.max(e);
-        println!("{label} step {}: {ms:.0} ms (search {search:.0}, taps+operators {stencils:.0}), |Δpos| vs original {e:.1e} m", k + 1);
+        println!(
+            "{label} step {}: {ms:.0} ms (search {search:.0}, stencils {stencils:.0}), |Δpos| vs original {e:.1e} m",
+            k + 1
+        );
         times.push(ms);
         p = s.pos;
         v = s.vel;

@@ -183,7 +183,7 @@ pub fn ascc(features: Tensor<2>, kernel: Tensor<5>, stencil: &DeviceStencil) -> 
     let flat = kernel.reshape([kv, kcin, cout]);
     if stencil.index_mode == IndexMode::Fused {
         // One pass: every tap carries w · (f_i + f_j).
-        if stencil.num_edges() == 0 {
+        if !stencil.host().has_edges() {
             return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
         }
         return crate::fused::conv(features, flat, stencil.host().clone(), ConvKind::Ascc);

@@ -302,7 +302,8 @@ fn fill_row_c<T: Real, const C: usize>(
     let c = if C == 0 { cin } else { C };
     let nl = &*stencil.neighbors;
     // The query's own features (ASCC only: one point set, so row i of f exists).
-    let fi = if kind == ConvKind::Ascc { &f[i * c..(i + 1) * c] } else { &f[..0] };
+    let own = stencil.query_offset + i;
+    let fi = if kind == ConvKind::Ascc { &f[own * c..(own + 1) * c] } else { &f[..0] };
     for (e0, n, b) in stencil.tap_batches(i) {
         for l in 0..n {
             let j = nl.indices[e0 + l] as usize;
@@ -338,7 +339,7 @@ fn gather_row_c<T: Real, const C: usize>(
     let kco = stencil.kernel_volume * c;
     let nl = &*stencil.neighbors;
     // The ASCC's own term (one point set, so row i of H exists).
-    let hi = (kind == ConvKind::Ascc).then(|| &h[i * kco..][..kco]);
+    let hi = (kind == ConvKind::Ascc).then(|| &h[(stencil.query_offset + i) * kco..][..kco]);
     let o = &mut o[..c];
     for (e0, n, b) in stencil.tap_batches(i) {
         for l in 0..n {
@@ -461,7 +462,7 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
     check(stencil, f.len(), w.len(), cin, cout, kind);
     let (n, m, kv) = (stencil.num_queries, stencil.num_sources, stencil.kernel_volume);
     let mut out = vec![T::default(); n * cout];
-    if n == 0 || stencil.num_edges() == 0 {
+    if n == 0 || !stencil.has_edges() {
         return out;
     }
     match layout(stencil, cin, cout) {
@@ -469,11 +470,15 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
             let kc = kv * cin;
             let rows = block_rows(kc, n);
             let mut a = Vec::new();
-            for start in (0..n).step_by(rows) {
-                let r = rows.min(n - start);
-                fill_im2col(stencil, f, cin, kind, start, r, &mut a);
-                matmul(Mat::new(&a, r, kc), Mat::new(w, kc, cout), &mut out[start * cout..(start + r) * cout], false);
-            }
+            stencil.for_each_part(|part| {
+                let (off, np) = (part.query_offset, part.num_queries);
+                for start in (0..np).step_by(rows) {
+                    let r = rows.min(np - start);
+                    fill_im2col(part, f, cin, kind, start, r, &mut a);
+                    let rows_out = &mut out[(off + start) * cout..(off + start + r) * cout];
+                    matmul(Mat::new(&a, r, kc), Mat::new(w, kc, cout), rows_out, false);
+                }
+            });
         }
         TapLayout::Transposed => {
             let kco = kv * cout;
@@ -481,10 +486,14 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
             let mut h = vec![T::default(); m * kco];
             matmul(Mat::new(f, m, cin), Mat::new(&wt, cin, kco), &mut h, false);
             let avx2 = simd::has_avx2();
-            out.par_chunks_mut(cout)
-                .enumerate()
-                .with_min_len(64)
-                .for_each(|(i, o)| run_row!(avx2, gather_row, gather_row_avx2(stencil, &h, cout, kind, i, o)));
+            stencil.for_each_part(|part| {
+                let rows_out = &mut out[part.query_offset * cout..(part.query_offset + part.num_queries) * cout];
+                rows_out
+                    .par_chunks_mut(cout)
+                    .enumerate()
+                    .with_min_len(64)
+                    .for_each(|(i, o)| run_row!(avx2, gather_row, gather_row_avx2(part, &h, cout, kind, i, o)));
+            });
         }
     }
     out
@@ -496,7 +505,8 @@ pub fn grad_features<T: Real>(stencil: &Stencil, w: &[T], g: &[T], cin: usize, c
     check(stencil, m * cin, w.len(), cin, cout, kind);
     assert_eq!(g.len(), n * cout, "gradient: {} values for {n} × {cout}", g.len());
     let mut df = vec![T::default(); m * cin];
-    if n == 0 || m == 0 || stencil.num_edges() == 0 {
+    assert!(!stencil.is_chunked(), "gradients need every edge at once: a chunked stencil is inference-only");
+    if n == 0 || m == 0 || !stencil.has_edges() {
         return df;
     }
     match layout(stencil, cin, cout) {
@@ -549,7 +559,8 @@ pub fn grad_kernel<T: Real>(stencil: &Stencil, f: &[T], g: &[T], cin: usize, cou
     check(stencil, f.len(), kv * cin * cout, cin, cout, kind);
     assert_eq!(g.len(), n * cout, "gradient: {} values for {n} × {cout}", g.len());
     let mut dw = vec![T::default(); kv * cin * cout];
-    if n == 0 || m == 0 || stencil.num_edges() == 0 {
+    assert!(!stencil.is_chunked(), "gradients need every edge at once: a chunked stencil is inference-only");
+    if n == 0 || m == 0 || !stencil.has_edges() {
         return dw;
     }
     match layout(stencil, cin, cout) {
@@ -694,6 +705,49 @@ mod tests {
                     let out32: Vec<f64> = out32.iter().map(|&x| x as f64).collect();
                     assert!(max_rel(&out32, &want) < 1e-5, "{dims}D {kind:?}: f32 forward");
                 }
+            }
+        }
+    }
+
+    /// A chunked stencil (edges searched 97 queries at a time) gives the full stencil's output
+    /// and window sums, for both kinds and both layouts.
+    #[test]
+    fn chunked_stencil_gives_the_full_result() {
+        use crate::neighbors::{flat_axes, NeighborSearch};
+        use crate::stencil::Chunks;
+        use std::sync::Arc;
+        let mut r = rng(23);
+        let rad = 0.1;
+        let data = Arc::new(uniform(&mut r, 600, 3, side_for(600, 3, rad, 20.0)));
+        let other = Arc::new(uniform(&mut r, 700, 3, side_for(600, 3, rad, 20.0)));
+        for kind in [ConvKind::Plain, ConvKind::Ascc] {
+            let (queries, ignore, mirrored, window) = match kind {
+                ConvKind::Plain => (other.clone(), false, false, Window::Poly6),
+                ConvKind::Ascc => (data.clone(), true, true, Window::Peak),
+            };
+            let geom = geometry([4, 4, 4], rad);
+            let nl = fixed_radius_search(&data, &queries, rad, ignore).unwrap();
+            let full =
+                if mirrored { Stencil::new_mirrored(nl, &geom, window) } else { Stencil::new(nl, &geom, window) };
+            let search = Arc::new(NeighborSearch::with_flat_axes(&data, flat_axes(&data, &queries)).unwrap());
+            let chunks = Chunks {
+                search,
+                data: data.clone(),
+                queries: queries.clone(),
+                radius: rad,
+                ignore_query_point: ignore,
+                rows: 97,
+            };
+            let chunked = Stencil::chunked(chunks, &geom, window, mirrored);
+            assert!(chunked.is_chunked() && chunked.num_edges() == 0);
+            assert_eq!(chunked.importance_sum(), full.importance_sum());
+            for &(cin, cout) in &[(3usize, 5usize), (6, 2)] {
+                let f: Vec<f64> = (0..600 * cin).map(|_| r.gen_range(-1.0..1.0)).collect();
+                let w: Vec<f64> = (0..64 * cin * cout).map(|_| r.gen_range(-1.0..1.0)).collect();
+                let a = forward(&chunked, &f, &w, cin, cout, kind);
+                let b = forward(&full, &f, &w, cin, cout, kind);
+                let err = max_rel(&a, &b);
+                assert!(err < 1e-12, "{kind:?} {cin}->{cout}: chunked differs by {err:e}");
             }
         }
     }

@@ -9,7 +9,9 @@ use burn::tensor::{DType, Device};
 
 use crate::ascc::AsccConfig;
 use crate::cconv::CConvConfig;
-use crate::neighbors::{fixed_radius_search_in, NeighborError, NeighborList, Point};
+use crate::filter::{FilterGeometry, Window};
+use crate::neighbors::{fixed_radius_search_in, flat_axes, NeighborError, NeighborList, NeighborSearch, Point};
+use crate::stencil::Chunks;
 use crate::stencil::{DeviceStencil, Stencil};
 
 /// Key of a neighbour list: data set, query set, radius bits, ignore_query_point.
@@ -31,6 +33,12 @@ pub struct StepGraph {
     pub timings: GraphTimings,
     /// Search without the axes all points agree on (see [`fixed_radius_search_in`]).
     pub reduce_flat_axes: bool,
+    /// With `Some(rows)`, a stencil over more than `rows` queries is chunked: its edges are
+    /// searched `rows` queries at a time inside each layer and dropped after use, so peak
+    /// memory holds one chunk's edges instead of the scene's (inference only; the search then
+    /// counts as layer time, once per layer instead of once per step).
+    pub chunk_rows: Option<usize>,
+    searches: HashMap<(usize, usize), Arc<NeighborSearch>>,
 }
 
 impl StepGraph {
@@ -42,6 +50,8 @@ impl StepGraph {
             stencils: HashMap::new(),
             timings: GraphTimings::default(),
             reduce_flat_axes: true,
+            chunk_rows: None,
+            searches: HashMap::new(),
         }
     }
 
@@ -90,18 +100,87 @@ impl StepGraph {
         Ok(nl)
     }
 
+    /// Chunk size for a stencil over set `queries`, if it is to be chunked.
+    fn chunking(&self, queries: usize) -> Option<usize> {
+        self.chunk_rows.filter(|&rows| self.sets[queries].len() > rows)
+    }
+
+    /// The tree over set `data` for queries from set `queries` (built once).
+    fn search(&mut self, data: usize, queries: usize) -> Result<Arc<NeighborSearch>, NeighborError> {
+        if let Some(s) = self.searches.get(&(data, queries)) {
+            return Ok(s.clone());
+        }
+        let t0 = Instant::now();
+        let (d, q) = (&self.sets[data], &self.sets[queries]);
+        if let Some(i) = q.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+            return Err(NeighborError::NonFinite { set: "query", index: i, value: q[i] });
+        }
+        let flat = if self.reduce_flat_axes { flat_axes(d, q) } else { [false; 3] };
+        let s = Arc::new(NeighborSearch::with_flat_axes(d, flat)?);
+        self.timings.search += t0.elapsed();
+        self.searches.insert((data, queries), s.clone());
+        Ok(s)
+    }
+
+    /// Neighbour count per query of set `queries` in set `data` within `radius` (chunked
+    /// without keeping edges when the graph chunks that set).
+    pub fn counts(
+        &mut self,
+        data: usize,
+        queries: usize,
+        radius: f32,
+        ignore_query_point: bool,
+    ) -> Result<Vec<usize>, NeighborError> {
+        let Some(rows) = self.chunking(queries) else {
+            return Ok(self.neighbors(data, queries, radius, ignore_query_point)?.counts());
+        };
+        let search = self.search(data, queries)?;
+        let t0 = Instant::now();
+        let (d, q) = (&self.sets[data], &self.sets[queries]);
+        let mut counts = Vec::with_capacity(q.len());
+        for chunk in q.chunks(rows) {
+            counts.extend(search.search(d, chunk, radius, ignore_query_point).counts());
+        }
+        self.timings.search += t0.elapsed();
+        Ok(counts)
+    }
+
     fn stencil_with(
         &mut self,
         key: String,
-        build: impl FnOnce(Arc<NeighborList>) -> Stencil,
-        list: (usize, usize, f32, bool),
+        (geometry, window, mirrored): (FilterGeometry, Window, bool),
+        (data, queries, radius, ignore): (usize, usize, f32, bool),
     ) -> Result<Arc<DeviceStencil>, NeighborError> {
         if let Some(s) = self.stencils.get(&key) {
             return Ok(s.clone());
         }
-        let nl = self.neighbors(list.0, list.1, list.2, list.3)?;
+        let host = match self.chunking(queries) {
+            Some(rows) => {
+                if !(radius.is_finite() && radius > 0.0) {
+                    return Err(NeighborError::BadRadius(radius));
+                }
+                let search = self.search(data, queries)?;
+                let chunks = Chunks {
+                    search,
+                    data: self.sets[data].clone(),
+                    queries: self.sets[queries].clone(),
+                    radius,
+                    ignore_query_point: ignore,
+                    rows,
+                };
+                Stencil::chunked(chunks, &geometry, window, mirrored)
+            }
+            None => {
+                let nl = self.neighbors(data, queries, radius, ignore)?;
+                if mirrored {
+                    Stencil::new_mirrored(nl, &geometry, window)
+                } else {
+                    Stencil::new(nl, &geometry, window)
+                }
+            }
+        };
         let t0 = Instant::now();
-        let st = Arc::new(DeviceStencil::new(build(nl), &self.device, DType::F32));
+        let st = Arc::new(DeviceStencil::new(host, &self.device, DType::F32));
         self.timings.stencils += t0.elapsed();
         self.stencils.insert(key, st.clone());
         Ok(st)
@@ -125,8 +204,7 @@ impl StepGraph {
             cfg.align_corners,
             cfg.offset.map(f32::to_bits)
         );
-        let c = cfg.clone();
-        self.stencil_with(key, move |nl| c.stencil(nl), (data, queries, cfg.radius, cfg.ignore_query_point))
+        self.stencil_with(key, (cfg.geometry(), cfg.window, false), (data, queries, cfg.radius, cfg.ignore_query_point))
     }
 
     /// The stencil of an ASCC on set `set` (self excluded).
@@ -140,7 +218,6 @@ impl StepGraph {
             cfg.interpolation,
             cfg.align_corners
         );
-        let c = cfg.clone();
-        self.stencil_with(key, move |nl| c.stencil(nl), (set, set, cfg.radius, true))
+        self.stencil_with(key, (cfg.geometry(), cfg.window, true), (set, set, cfg.radius, true))
     }
 }

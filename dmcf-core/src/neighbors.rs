@@ -141,9 +141,8 @@ impl<const K: usize> AxisTree<K> {
     /// Appends to `out` every data point within `r2` of `x` (in the tree's own arithmetic).
     fn find(&self, x: &Point, r2: f32, out: &mut Vec<u32>) {
         let q = self.axes.map(|a| x[a]);
-        out.extend(
-            self.tree.query(&q).within::<SquaredEuclidean<f32>>(r2).unsorted().execute().into_iter().map(|n| n.item),
-        );
+        // The visitor form: no result vector per query.
+        self.tree.query(&q).within::<SquaredEuclidean<f32>>(r2).unsorted().visit(|n| out.push(n.item));
     }
 }
 
@@ -193,69 +192,92 @@ pub fn fixed_radius_search_in(
     reduce_flat_axes: bool,
 ) -> Result<NeighborList, NeighborError> {
     check_inputs(data, queries, radius)?;
-    let r2 = radius * radius;
-    if data.is_empty() {
-        return Ok(assemble(data, queries, radius, ignore_query_point, vec![Vec::new(); queries.len()]));
-    }
-    // The tree computes distances its own way; widen its radius so that no point our exact test
-    // accepts is missed, then filter exactly below.
-    let r2_wide = r2 * (1.0 + 1e-5) + f32::MIN_POSITIVE;
     let flat = if reduce_flat_axes { flat_axes(data, queries) } else { [false; 3] };
-    let axes: Vec<usize> = (0..3).filter(|&a| !flat[a]).collect();
-    let finder = match axes[..] {
-        [] => Finder::All(data.len() as u32),
-        [a] => Finder::D1(AxisTree::new(data, [a])?),
-        [a, b] => Finder::D2(AxisTree::new(data, [a, b])?),
-        _ => Finder::D3(AxisTree::new(data, [0, 1, 2])?),
-    };
-    // Blocks of queries in parallel, each writing its own flat runs (no per-query vectors
-    // survive), then one concatenation.
-    const BLOCK: usize = 512;
-    let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<Point>, Vec<f32>)> = queries
-        .par_chunks(BLOCK)
-        .map(|block| {
-            let (mut counts, mut indices, mut rel, mut dist2) =
-                (Vec::with_capacity(block.len()), vec![], vec![], vec![]);
-            let mut found = Vec::new();
-            for x in block {
-                found.clear();
-                finder.find(x, r2_wide, &mut found);
-                found.retain(|&j| {
-                    let p = &data[j as usize];
-                    !(ignore_query_point && p == x) && rel_and_dist2(p, x).1 <= r2
-                });
-                found.sort_unstable();
-                for &j in &found {
-                    let (d, d2) = rel_and_dist2(&data[j as usize], x);
-                    rel.push(d);
-                    dist2.push(d2);
-                }
-                indices.extend_from_slice(&found);
-                counts.push(found.len());
-            }
-            (counts, indices, rel, dist2)
-        })
-        .collect();
-    let total: usize = blocks.iter().map(|b| b.1.len()).sum();
-    let mut nl = NeighborList {
-        radius,
-        ignore_query_point,
-        num_data: data.len(),
-        offsets: Vec::with_capacity(queries.len() + 1),
-        indices: Vec::with_capacity(total),
-        rel: Vec::with_capacity(total),
-        dist2: Vec::with_capacity(total),
-    };
-    nl.offsets.push(0);
-    for (counts, indices, rel, dist2) in blocks {
-        for c in counts {
-            nl.offsets.push(nl.offsets.last().unwrap() + c);
+    Ok(NeighborSearch::with_flat_axes(data, flat)?.search(data, queries, radius, ignore_query_point))
+}
+
+/// A k-d tree over one data set, queried as often as needed (e.g. chunk by chunk, so that a
+/// large scene's edges never exist all at once). Axes marked flat are left out of the tree.
+pub struct NeighborSearch {
+    finder: Finder,
+}
+
+impl NeighborSearch {
+    /// The tree over `data` without the axes `flat` (all of `data` and every later query must
+    /// agree on them: see [`flat_axes`]).
+    pub fn with_flat_axes(data: &[Point], flat: [bool; 3]) -> Result<Self, NeighborError> {
+        check_finite("data", data)?;
+        if data.len() > u32::MAX as usize {
+            return Err(NeighborError::TooManyPoints(data.len()));
         }
-        nl.indices.extend(indices);
-        nl.rel.extend(rel);
-        nl.dist2.extend(dist2);
+        let axes: Vec<usize> = (0..3).filter(|&a| !flat[a]).collect();
+        let finder = match axes[..] {
+            _ if data.is_empty() => Finder::All(0),
+            [] => Finder::All(data.len() as u32),
+            [a] => Finder::D1(AxisTree::new(data, [a])?),
+            [a, b] => Finder::D2(AxisTree::new(data, [a, b])?),
+            _ => Finder::D3(AxisTree::new(data, [0, 1, 2])?),
+        };
+        Ok(NeighborSearch { finder })
     }
-    Ok(nl)
+
+    /// The neighbours in `data` (the set the tree was built on) of every point of `queries`;
+    /// see [`fixed_radius_search`] for the inclusion rule. Queries must be finite.
+    pub fn search(&self, data: &[Point], queries: &[Point], radius: f32, ignore_query_point: bool) -> NeighborList {
+        let r2 = radius * radius;
+        // The tree computes distances its own way; widen its radius so that no point our exact
+        // test accepts is missed, then filter exactly below.
+        let r2_wide = r2 * (1.0 + 1e-5) + f32::MIN_POSITIVE;
+        let finder = &self.finder;
+        // Blocks of queries in parallel, each writing its own flat runs (no per-query vectors
+        // survive), then one concatenation.
+        const BLOCK: usize = 512;
+        let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<Point>, Vec<f32>)> = queries
+            .par_chunks(BLOCK)
+            .map(|block| {
+                let (mut counts, mut indices, mut rel, mut dist2) =
+                    (Vec::with_capacity(block.len()), vec![], vec![], vec![]);
+                let mut found = Vec::new();
+                for x in block {
+                    found.clear();
+                    finder.find(x, r2_wide, &mut found);
+                    found.retain(|&j| {
+                        let p = &data[j as usize];
+                        !(ignore_query_point && p == x) && rel_and_dist2(p, x).1 <= r2
+                    });
+                    found.sort_unstable();
+                    for &j in &found {
+                        let (d, d2) = rel_and_dist2(&data[j as usize], x);
+                        rel.push(d);
+                        dist2.push(d2);
+                    }
+                    indices.extend_from_slice(&found);
+                    counts.push(found.len());
+                }
+                (counts, indices, rel, dist2)
+            })
+            .collect();
+        let total: usize = blocks.iter().map(|b| b.1.len()).sum();
+        let mut nl = NeighborList {
+            radius,
+            ignore_query_point,
+            num_data: data.len(),
+            offsets: Vec::with_capacity(queries.len() + 1),
+            indices: Vec::with_capacity(total),
+            rel: Vec::with_capacity(total),
+            dist2: Vec::with_capacity(total),
+        };
+        nl.offsets.push(0);
+        for (counts, indices, rel, dist2) in blocks {
+            for c in counts {
+                nl.offsets.push(nl.offsets.last().unwrap() + c);
+            }
+            nl.indices.extend(indices);
+            nl.rel.extend(rel);
+            nl.dist2.extend(dist2);
+        }
+        nl
+    }
 }
 
 /// O(N·M) reference search with the same inclusion test; for tests and tiny sets.

@@ -89,7 +89,8 @@ pub fn step(network: &Network, scene: &Scene, pos: Tensor<2>, vel: Tensor<2>, st
     Ok(Step { pos, vel, pos_star, output, integrate, host })
 }
 
-/// Per-step timings of a rollout, seconds: neighbour search, stencils (per-edge kernel taps),
+/// Per-step timings of a rollout, seconds: neighbour search, stencils (per-query window sums;
+/// the taps are computed inside the fused layers),
 /// predictor + velocity update, host copies of the state, and the whole step. The network's
 /// own time is `total − search − stencils − integrate − host`.
 #[derive(Debug, Clone, Copy, Default)]

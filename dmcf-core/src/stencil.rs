@@ -26,7 +26,7 @@ use rayon::prelude::*;
 
 use crate::conv_kernel::ConvKind;
 use crate::filter::{FilterGeometry, TapBatch, Taps, Window, LANES};
-use crate::neighbors::NeighborList;
+use crate::neighbors::{NeighborList, NeighborSearch, Point};
 
 /// One neighbour list under one filter geometry and window (CPU).
 #[derive(Debug)]
@@ -44,10 +44,34 @@ pub struct Stencil {
     /// Edges `(i, j)` with `j < i` use the point reflection of the taps of `(j, i)`
     /// (see [`Stencil::new_mirrored`]).
     pub mirrored: bool,
-    /// `[N]` sum of the window over each query's neighbours (the `normalize` divisor).
-    pub importance_sum: Vec<f32>,
+    /// Row of this stencil's first query in the full query set (a chunk's offset; else 0).
+    pub query_offset: usize,
+    /// Set for a chunked stencil: its edges are searched per chunk of queries and dropped
+    /// after use (`neighbors` is then empty).
+    chunks: Option<Chunks>,
+    importance_sum: OnceLock<Vec<f32>>,
     taps: OnceLock<TapList>,
     reverse: OnceLock<ReverseEdges>,
+}
+
+/// Where a chunked stencil's edges come from: a tree over the data set, queried `rows` queries
+/// at a time, so that peak memory holds one chunk's edges, not the scene's. Inference only
+/// (the gradients need every edge at once).
+#[derive(Clone)]
+pub struct Chunks {
+    pub search: Arc<NeighborSearch>,
+    pub data: Arc<Vec<Point>>,
+    pub queries: Arc<Vec<Point>>,
+    pub radius: f32,
+    pub ignore_query_point: bool,
+    /// Queries per chunk.
+    pub rows: usize,
+}
+
+impl std::fmt::Debug for Chunks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Chunks {{ {} queries in chunks of {}, radius {} }}", self.queries.len(), self.rows, self.radius)
+    }
 }
 
 /// Iterator of [`Stencil::tap_batches`]. A plain struct (not a closure) so that `next`
@@ -107,7 +131,12 @@ impl PartialEq for Stencil {
             == (o.num_queries, o.num_sources, o.kernel_volume, o.mirrored)
             && self.geometry == o.geometry
             && self.window == o.window
-            && (Arc::ptr_eq(&self.neighbors, &o.neighbors) || self.neighbors == o.neighbors)
+            && self.query_offset == o.query_offset
+            && match (&self.chunks, &o.chunks) {
+                (None, None) => Arc::ptr_eq(&self.neighbors, &o.neighbors) || self.neighbors == o.neighbors,
+                (Some(a), Some(b)) => Arc::ptr_eq(&a.queries, &b.queries) && Arc::ptr_eq(&a.data, &b.data),
+                _ => false,
+            }
     }
 }
 
@@ -137,12 +166,6 @@ impl Stencil {
     }
 
     fn build(neighbors: Arc<NeighborList>, geometry: &FilterGeometry, window: Window, mirrored: bool) -> Self {
-        let r2 = neighbors.radius * neighbors.radius;
-        let importance_sum = (0..neighbors.num_queries())
-            .into_par_iter()
-            .with_min_len(256)
-            .map(|i| neighbors.range(i).map(|e| window.eval(neighbors.dist2[e] / r2)).sum())
-            .collect();
         Stencil {
             num_queries: neighbors.num_queries(),
             num_sources: neighbors.num_data,
@@ -151,15 +174,88 @@ impl Stencil {
             geometry: *geometry,
             window,
             mirrored,
-            importance_sum,
+            query_offset: 0,
+            chunks: None,
+            importance_sum: OnceLock::new(),
             taps: OnceLock::new(),
             reverse: OnceLock::new(),
         }
     }
 
-    /// Number of edges E.
+    /// A chunked stencil (see [`Chunks`]); `mirrored` as in [`Stencil::new_mirrored`].
+    pub fn chunked(chunks: Chunks, geometry: &FilterGeometry, window: Window, mirrored: bool) -> Self {
+        assert!(chunks.rows > 0, "chunks need at least one query each");
+        assert!(!mirrored || Arc::ptr_eq(&chunks.data, &chunks.queries), "a mirrored stencil needs one point set");
+        let empty = NeighborList {
+            radius: chunks.radius,
+            ignore_query_point: chunks.ignore_query_point,
+            num_data: chunks.data.len(),
+            offsets: vec![0],
+            indices: vec![],
+            rel: vec![],
+            dist2: vec![],
+        };
+        let mut s = Self::build(Arc::new(empty), geometry, window, mirrored);
+        s.num_queries = chunks.queries.len();
+        s.chunks = Some(chunks);
+        s
+    }
+
+    /// Whether the edges are searched chunk by chunk.
+    pub fn is_chunked(&self) -> bool {
+        self.chunks.is_some()
+    }
+
+    /// Calls `f` with stencils that together cover every query: `self`, or for a chunked
+    /// stencil one stencil per chunk (its `query_offset` saying where its rows go), each
+    /// dropped before the next chunk is searched.
+    pub fn for_each_part(&self, mut f: impl FnMut(&Stencil)) {
+        let Some(c) = &self.chunks else {
+            return f(self);
+        };
+        for start in (0..c.queries.len()).step_by(c.rows) {
+            let end = (start + c.rows).min(c.queries.len());
+            let nl = c.search.search(&c.data, &c.queries[start..end], c.radius, c.ignore_query_point);
+            let mut part = Self::build(Arc::new(nl), &self.geometry, self.window, self.mirrored);
+            part.query_offset = start;
+            f(&part);
+        }
+    }
+
+    /// Number of edges E held (0 for a chunked stencil, whose edges exist one chunk at a time).
     pub fn num_edges(&self) -> usize {
         self.neighbors.num_edges()
+    }
+
+    /// Whether any query can have a neighbour.
+    pub fn has_edges(&self) -> bool {
+        match &self.chunks {
+            None => self.neighbors.num_edges() > 0,
+            Some(c) => !c.data.is_empty() && !c.queries.is_empty(),
+        }
+    }
+
+    /// `[N]` sum of the window over each query's neighbours (the `normalize` divisor), built
+    /// on first use.
+    pub fn importance_sum(&self) -> &[f32] {
+        self.importance_sum.get_or_init(|| {
+            let mut out = Vec::with_capacity(self.num_queries);
+            self.for_each_part(|p| {
+                let nl = &*p.neighbors;
+                let r2 = nl.radius * nl.radius;
+                let part: Vec<f32> = (0..nl.num_queries())
+                    .into_par_iter()
+                    .with_min_len(256)
+                    .map(|i| nl.range(i).map(|e| self.window.eval(nl.dist2[e] / r2)).sum())
+                    .collect();
+                out.extend(part);
+            });
+            out
+        })
+    }
+
+    fn assert_whole(&self, what: &str) {
+        assert!(self.chunks.is_none(), "{what} needs every edge at once: not available on a chunked stencil");
     }
 
     /// The taps of edge `e` of query `i`, weights times the window.
@@ -169,7 +265,7 @@ impl Stencil {
         let r = nl.radius;
         let importance = self.window.eval(nl.dist2[e] / (r * r));
         let d = nl.rel[e];
-        if self.mirrored && (nl.indices[e] as usize) < i {
+        if self.mirrored && (nl.indices[e] as usize) < self.query_offset + i {
             let mut t = self.geometry.taps([-d[0], -d[1], -d[2]], importance);
             let last = self.kernel_volume as u32 - 1;
             for c in &mut t.cell[..t.len] {
@@ -193,7 +289,7 @@ impl Stencil {
         for l in 0..n {
             let e = edge[l];
             scale[l] = self.window.eval(nl.dist2[e] / (r * r));
-            mirror[l] = self.mirrored && (nl.indices[e] as usize) < query[l];
+            mirror[l] = self.mirrored && (nl.indices[e] as usize) < self.query_offset + query[l];
             let v = nl.rel[e];
             d[l] = if mirror[l] { [-v[0], -v[1], -v[2]] } else { v };
         }
@@ -265,6 +361,7 @@ impl Stencil {
     /// Every tap as flat arrays, built on first use (the generic paths need them; the fused
     /// kernel does not).
     pub fn tap_list(&self) -> &TapList {
+        self.assert_whole("the tap list");
         self.taps.get_or_init(|| {
             const BLOCK: usize = 512;
             let n = self.num_queries;
@@ -299,6 +396,7 @@ impl Stencil {
     /// The edges grouped by data point, built on first use (a counting sort; gradients of the
     /// fused kernel's transposed layout need it).
     pub fn reverse(&self) -> &ReverseEdges {
+        self.assert_whole("the reversed edge list");
         self.reverse.get_or_init(|| {
             let nl = &*self.neighbors;
             let m = self.num_sources;
@@ -326,6 +424,7 @@ impl Stencil {
     /// `[N, K]` row-major: per query, the sum of its taps' weights in each kernel cell
     /// (`Σ_j a_ij · interp(d_ij)`, the geometry of the ASCC centre term on the generic path).
     pub fn cell_sums(&self) -> Vec<f32> {
+        self.assert_whole("the generic ASCC path");
         let k = self.kernel_volume;
         let mut out = vec![0.0f32; self.num_queries * k];
         out.par_chunks_mut(k.max(1)).enumerate().with_min_len(64).for_each(|(i, row)| {
@@ -389,8 +488,9 @@ pub struct DeviceStencil {
     pub index_mode: IndexMode,
     host: Arc<Stencil>,
     tensors: OnceCell<TapTensors>,
-    /// `[N, 1]` `1 / importance_sum` (1 where the sum is 0: the output is 0 there anyway).
-    inv_importance: Tensor<2>,
+    /// `[N, 1]` `1 / importance_sum` (1 where the sum is 0: the output is 0 there anyway),
+    /// built on first use (only normalising layers need it).
+    inv_importance: OnceCell<Tensor<2>>,
     cell_sums: OnceCell<Tensor<2>>,
     dtype: DType,
     device: Device,
@@ -410,14 +510,13 @@ impl DeviceStencil {
     /// Pass an `Arc<Stencil>` to share one stencil (and whatever it built) between devices.
     pub fn new(stencil: impl Into<Arc<Stencil>>, device: &Device, dtype: DType) -> Self {
         let stencil: Arc<Stencil> = stencil.into();
-        let inv: Vec<f32> = stencil.importance_sum.iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
         DeviceStencil {
             num_queries: stencil.num_queries,
             num_sources: stencil.num_sources,
             kernel_volume: stencil.kernel_volume,
             index_mode: IndexMode::for_device(device),
             tensors: OnceCell::new(),
-            inv_importance: float_tensor(inv, [stencil.num_queries, 1], device, dtype),
+            inv_importance: OnceCell::new(),
             cell_sums: OnceCell::new(),
             dtype,
             device: device.clone(),
@@ -455,7 +554,13 @@ impl DeviceStencil {
 
     /// `[N, 1]` reciprocal of the per-query window sum.
     pub fn inv_importance(&self) -> Tensor<2> {
-        self.inv_importance.clone()
+        self.inv_importance
+            .get_or_init(|| {
+                let inv: Vec<f32> =
+                    self.host.importance_sum().iter().map(|&s| if s != 0.0 { 1.0 / s } else { 1.0 }).collect();
+                float_tensor(inv, [self.num_queries, 1], &self.device, self.dtype)
+            })
+            .clone()
     }
 
     /// `[N, K]` per-query, per-cell tap weight sums (see [`Stencil::cell_sums`]).
@@ -566,7 +671,7 @@ pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil
         stencil.num_sources
     );
     let n = stencil.num_queries;
-    if stencil.num_edges() == 0 {
+    if !stencil.host().has_edges() {
         return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
     }
     if stencil.index_mode == IndexMode::Fused {

@@ -91,7 +91,7 @@ impl DlfNet {
             prev = out;
         }
         let correction = scale_output(cfg, prev, &[0, 1, 2]);
-        let counts = graph.neighbors(fluid, fluid, cfg.radii[0], false)?.counts();
+        let counts = graph.counts(fluid, fluid, cfg.radii[0], false)?;
         Ok(StepOutput {
             correction,
             fluid_neighbors: counts.into_iter().map(|c| c as u32).collect(),

@@ -259,7 +259,7 @@ impl HierNet {
         if let Some(r) = &rot {
             correction = rotate_tensor(&r.transpose(), correction);
         }
-        let counts = graph.neighbors(fluid_set, levels[0], cfg.radii[0], false)?.counts();
+        let counts = graph.counts(fluid_set, levels[0], cfg.radii[0], false)?;
         Ok(StepOutput {
             correction,
             fluid_neighbors: counts[..n].iter().map(|&c| c as u32).collect(),

@@ -32,6 +32,10 @@ pub struct Network {
     /// Work left out where the scene cannot use it (all on by default; exact).
     #[module(skip)]
     pub skips: Skips,
+    /// Evaluate stencils over more than this many queries chunk by chunk (bounded edge memory
+    /// for very large scenes, inference only; see [`StepGraph::chunk_rows`]). `None`: whole.
+    #[module(skip)]
+    pub chunk_rows: Option<usize>,
 }
 
 /// Burn's random generator is one per device and process: initialisations hold this lock so
@@ -59,12 +63,13 @@ impl Network {
             Variant::Cconv => (Some(DlfNet::init(config, device)), None),
             Variant::Ascc | Variant::Nosym => (None, Some(HierNet::init(config, device))),
         };
-        Network { dlf, hier, config: config.clone(), skips: Skips::default() }
+        Network { dlf, hier, config: config.clone(), skips: Skips::default(), chunk_rows: None }
     }
 
     /// Position corrections Δx `[N, 3]` for the fluid at `(x*, v*)`.
     pub fn correction(&self, input: &StepInput, graph: &mut StepGraph) -> Result<StepOutput, NetworkError> {
         graph.reduce_flat_axes = self.skips.flat_axes;
+        graph.chunk_rows = self.chunk_rows;
         match (&self.dlf, &self.hier) {
             (Some(n), _) => n.forward(&self.config, &self.skips, input, graph),
             (None, Some(n)) => n.forward(&self.config, &self.skips, input, graph),
@@ -195,6 +200,28 @@ mod tests {
                     dx.iter().flatten().zip(full.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
                 assert!(err <= 1e-6 * scale, "{preset:?} with {name}: Δx differs by {err} (scale {scale})");
             }
+        }
+    }
+
+    /// Chunked evaluation (edges searched 37 queries at a time) gives the whole-scene step, for
+    /// the hierarchical ASCC network with walls and for DLF's CConv network.
+    #[test]
+    fn chunked_evaluation_gives_the_whole_result() {
+        let d = dev();
+        let (pos, vel) = blob(150, 13);
+        let mut r = rng(14);
+        let wall: Vec<Point> = (0..120).map(|_| [r.gen_range(-0.1..0.5), -0.05, r.gen_range(-0.1..0.5)]).collect();
+        let normals = vec![[0.0, 1.0, 0.0]; wall.len()];
+        for preset in [Preset::Liquid3d, Preset::Dlf] {
+            let mut net = Network::init_seeded(&NetworkConfig::preset(preset), &d, 6);
+            let (whole, _) = correction(&net, &pos, &vel, &wall, &normals);
+            net.chunk_rows = Some(37);
+            let (chunked, _) = correction(&net, &pos, &vel, &wall, &normals);
+            let scale = whole.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0);
+            let err =
+                chunked.iter().flatten().zip(whole.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(err <= 1e-6 * scale, "{preset:?}: chunked Δx differs by {err} (scale {scale})");
         }
     }
 
