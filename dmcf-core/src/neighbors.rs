@@ -146,6 +146,9 @@ impl<const K: usize> AxisTree<K> {
     }
 }
 
+/// One block of queries' search results: counts, indices, relative positions, squared distances.
+type Block = (Vec<usize>, Vec<u32>, Vec<Point>, Vec<f32>);
+
 /// Candidate finder over the non-flat axes (none: every point is a candidate).
 enum Finder {
     All(u32),
@@ -232,7 +235,7 @@ impl NeighborSearch {
         // Blocks of queries in parallel, each writing its own flat runs (no per-query vectors
         // survive), then one concatenation.
         const BLOCK: usize = 512;
-        let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<Point>, Vec<f32>)> = queries
+        let blocks: Vec<Block> = queries
             .par_chunks(BLOCK)
             .map(|block| {
                 let (mut counts, mut indices, mut rel, mut dist2) =
@@ -258,24 +261,32 @@ impl NeighborSearch {
             })
             .collect();
         let total: usize = blocks.iter().map(|b| b.1.len()).sum();
-        let mut nl = NeighborList {
-            radius,
-            ignore_query_point,
-            num_data: data.len(),
-            offsets: Vec::with_capacity(queries.len() + 1),
-            indices: Vec::with_capacity(total),
-            rel: Vec::with_capacity(total),
-            dist2: Vec::with_capacity(total),
-        };
-        nl.offsets.push(0);
-        for (counts, indices, rel, dist2) in blocks {
-            for c in counts {
-                nl.offsets.push(nl.offsets.last().unwrap() + c);
+        let mut offsets = Vec::with_capacity(queries.len() + 1);
+        offsets.push(0);
+        for (counts, ..) in &blocks {
+            for &c in counts {
+                offsets.push(offsets.last().unwrap() + c);
             }
-            nl.indices.extend(indices);
-            nl.rel.extend(rel);
-            nl.dist2.extend(dist2);
         }
+        // Copy the blocks into their places in parallel: the lists of a large scene are GBs,
+        // and first-touching fresh pages sequentially was a fifth of a network step.
+        let (mut indices, mut rel, mut dist2) = (vec![0u32; total], vec![[0.0f32; 3]; total], vec![0.0f32; total]);
+        let mut parts = Vec::with_capacity(blocks.len());
+        let (mut ri, mut rr, mut rd) = (&mut indices[..], &mut rel[..], &mut dist2[..]);
+        for (_, idx, ..) in &blocks {
+            let k = idx.len();
+            let (a, rest_i) = std::mem::take(&mut ri).split_at_mut(k);
+            let (b, rest_r) = std::mem::take(&mut rr).split_at_mut(k);
+            let (c, rest_d) = std::mem::take(&mut rd).split_at_mut(k);
+            (ri, rr, rd) = (rest_i, rest_r, rest_d);
+            parts.push((a, b, c));
+        }
+        parts.into_par_iter().zip(blocks.par_iter()).for_each(|((a, b, c), (_, idx, r, d2))| {
+            a.copy_from_slice(idx);
+            b.copy_from_slice(r);
+            c.copy_from_slice(d2);
+        });
+        let nl = NeighborList { radius, ignore_query_point, num_data: data.len(), offsets, indices, rel, dist2 };
         nl
     }
 }
