@@ -102,7 +102,8 @@ impl StepGraph {
 
     /// Chunk size for a stencil over set `queries`, if it is to be chunked.
     fn chunking(&self, queries: usize) -> Option<usize> {
-        self.chunk_rows.filter(|&rows| self.sets[queries].len() > rows)
+        // A chunk of 0 rows means 1 (a chunk must hold a query).
+        self.chunk_rows.map(|rows| rows.max(1)).filter(|&rows| self.sets[queries].len() > rows)
     }
 
     /// The tree over set `data` for queries from set `queries` (built once).
