@@ -10,7 +10,9 @@ use burn::tensor::{DType, Device};
 use crate::ascc::AsccConfig;
 use crate::cconv::CConvConfig;
 use crate::filter::{FilterGeometry, Window};
-use crate::neighbors::{fixed_radius_search_in, flat_axes, NeighborError, NeighborList, NeighborSearch, Point};
+use crate::neighbors::{
+    check_inputs, fixed_radius_search_in, flat_axes, NeighborError, NeighborList, NeighborSearch, Point,
+};
 use crate::stencil::Chunks;
 use crate::stencil::{DeviceStencil, Stencil};
 
@@ -106,16 +108,15 @@ impl StepGraph {
         self.chunk_rows.map(|rows| rows.max(1)).filter(|&rows| self.sets[queries].len() > rows)
     }
 
-    /// The tree over set `data` for queries from set `queries` (built once).
-    fn search(&mut self, data: usize, queries: usize) -> Result<Arc<NeighborSearch>, NeighborError> {
+    /// The tree over set `data` for queries from set `queries` within `radius` (the tree is
+    /// built once per pair of sets; the inputs are checked as by a whole search).
+    fn search(&mut self, data: usize, queries: usize, radius: f32) -> Result<Arc<NeighborSearch>, NeighborError> {
+        let (d, q) = (&self.sets[data], &self.sets[queries]);
+        check_inputs(d, q, radius)?;
         if let Some(s) = self.searches.get(&(data, queries)) {
             return Ok(s.clone());
         }
         let t0 = Instant::now();
-        let (d, q) = (&self.sets[data], &self.sets[queries]);
-        if let Some(i) = q.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-            return Err(NeighborError::NonFinite { set: "query", index: i, value: q[i] });
-        }
         let flat = if self.reduce_flat_axes { flat_axes(d, q) } else { [false; 3] };
         let s = Arc::new(NeighborSearch::with_flat_axes(d, flat)?);
         self.timings.search += t0.elapsed();
@@ -135,7 +136,7 @@ impl StepGraph {
         let Some(rows) = self.chunking(queries) else {
             return Ok(self.neighbors(data, queries, radius, ignore_query_point)?.counts());
         };
-        let search = self.search(data, queries)?;
+        let search = self.search(data, queries, radius)?;
         let t0 = Instant::now();
         let (d, q) = (&self.sets[data], &self.sets[queries]);
         let mut counts = Vec::with_capacity(q.len());
@@ -157,10 +158,7 @@ impl StepGraph {
         }
         let host = match self.chunking(queries) {
             Some(rows) => {
-                if !(radius.is_finite() && radius > 0.0) {
-                    return Err(NeighborError::BadRadius(radius));
-                }
-                let search = self.search(data, queries)?;
+                let search = self.search(data, queries, radius)?;
                 let chunks = Chunks {
                     search,
                     data: self.sets[data].clone(),

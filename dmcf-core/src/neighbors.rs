@@ -100,7 +100,7 @@ fn check_finite(set: &'static str, pts: &[Point]) -> Result<(), NeighborError> {
 }
 
 /// A positive finite radius, finite coordinates, and few enough points for `u32` indices.
-fn check_inputs(data: &[Point], queries: &[Point], radius: f32) -> Result<(), NeighborError> {
+pub(crate) fn check_inputs(data: &[Point], queries: &[Point], radius: f32) -> Result<(), NeighborError> {
     if !(radius.is_finite() && radius > 0.0) {
         return Err(NeighborError::BadRadius(radius));
     }
