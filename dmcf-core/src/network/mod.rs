@@ -215,13 +215,20 @@ mod tests {
         for preset in [Preset::Liquid3d, Preset::Dlf] {
             let mut net = Network::init_seeded(&NetworkConfig::preset(preset), &d, 6);
             let (whole, _) = correction(&net, &pos, &vel, &wall, &normals);
-            net.chunk_rows = Some(37);
-            let (chunked, _) = correction(&net, &pos, &vel, &wall, &normals);
             let scale = whole.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
             assert!(scale > 0.0);
-            let err =
-                chunked.iter().flatten().zip(whole.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-            assert!(err <= 1e-6 * scale, "{preset:?}: chunked Δx differs by {err} (scale {scale})");
+            // 37 rows per chunk, and 0 (taken as 1: one query per chunk).
+            for rows in [37, 0] {
+                net.chunk_rows = Some(rows);
+                let (chunked, _) = correction(&net, &pos, &vel, &wall, &normals);
+                let err = chunked
+                    .iter()
+                    .flatten()
+                    .zip(whole.iter().flatten())
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f32::max);
+                assert!(err <= 1e-6 * scale, "{preset:?}, chunks of {rows}: Δx differs by {err} (scale {scale})");
+            }
         }
     }
 
