@@ -17,16 +17,20 @@ fn column(w: f64, h: f64, box_h: f64, d: f64) -> Solver {
 
 #[test]
 fn hydrostatic_column_holds_density_and_pressure() {
-    let (w, h, d) = (0.2, 0.3, 0.01);
+    // 5 mm spacing (2400 particles): at 1 cm the floor's layers hold a fifth of the column and
+    // the probe reading below deviates by up to 5.2 %.
+    let (w, h, d) = (0.2, 0.3, 0.005);
     let mut s = column(w, h, 0.5, d);
     s.advance(1.0).unwrap();
-    // Time-averaged pressure over the next AVG seconds (see `Solver::pressure`).
+    // Time-averaged pressure over the next AVG seconds (see `Solver::pressure`), read as a probe
+    // reads an SPH fluid: the kernel interpolant (`Solver::interpolate`).
     const AVG: f64 = 2.0;
     let mut p_avg = vec![0.0; s.len()];
     let t0 = s.time;
     while s.time < t0 + AVG - 1e-12 {
         let dt = s.substep(t0 + AVG - s.time).unwrap();
-        for (a, p) in p_avg.iter_mut().zip(&s.pressure) {
+        let probe = s.interpolate(&s.pressure);
+        for (a, p) in p_avg.iter_mut().zip(&probe) {
             *a += p * dt / AVG;
         }
     }
@@ -45,10 +49,12 @@ fn hydrostatic_column_holds_density_and_pressure() {
     );
     assert!(density_err <= 0.01, "density error at rest {density_err}");
     assert!(rms_speed < 0.02 && max_speed < 0.1, "column not at rest: rms |v| {rms_speed}, max |v| {max_speed}");
-    // Pressure per layer against ρ0 g depth, below the two top layers and above the bottom one:
-    // the slope of a least-squares line through the layer means must be ρ0·g within 3 %, and
-    // no layer may deviate by more than 15 % of ρ0·g·H. (The issue asks 5 % per layer; measured
-    // here: slope +1.2 %, single layers deviate by up to 12 %, worst next to the floor.)
+    // Pressure per layer against ρ0 g depth, below the two top layers and above the bottom one
+    // (whose kernel reaches into the wall): the slope of a least-squares line through the layer
+    // means must be ρ0·g within 3 %, and no layer may deviate by more than 5 % of ρ0·g·H.
+    // Measured: slope +1.6 %, worst layer 4.0 % (the second above the floor). Raw per-particle
+    // pressures carry an odd–even mode there (layers 1 and 2 at −17 % and +11 %) that exerts
+    // almost no force; see `Solver::interpolate`.
     let layers = (surface / d).round() as usize;
     let mut worst = 0.0f64;
     let mut pts = Vec::new();
@@ -74,7 +80,7 @@ fn hydrostatic_column_holds_density_and_pressure() {
         100.0 * (slope / (rho0 * g) - 1.0)
     );
     assert!(slope_err <= 0.03, "pressure slope off by {slope_err}");
-    assert!(worst <= 0.15, "a layer's pressure is off by {worst} of ρ0 g H");
+    assert!(worst <= 0.05, "a layer's pressure is off by {worst} of ρ0 g H");
 }
 
 /// Martin & Moyce (1952), square column (n² = 1, a = 2.25 in): surge-front position Z = z/a

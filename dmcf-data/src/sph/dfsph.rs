@@ -564,6 +564,41 @@ impl Solver {
             .collect()
     }
 
+    /// The SPH (Shepard-normalised) interpolant of a per-particle field at every particle,
+    /// `ã_i = Σ_j (m/ρ_j) a_j W_ij / Σ_j (m/ρ_j) W_ij` over fluid neighbours (self included).
+    ///
+    /// This is how a pressure probe reads an SPH fluid (SPHERIC benchmarks, DualSPHysics'
+    /// measuring tool). Per-particle pressures carry an odd–even mode between neighbouring
+    /// layers that exerts almost no force (the symmetric pressure gradient over a kernel of two
+    /// spacings is a central difference that barely couples alternate layers); it shows next to
+    /// walls, where the one-sided boundary term excites it, and the interpolant averages it out.
+    ///
+    /// `field`: `[N]`, one value per fluid particle, in the order of `x`.
+    pub fn interpolate(&self, field: &[f64]) -> Vec<f64> {
+        assert_eq!(field.len(), self.len(), "interpolate: one value per fluid particle");
+        let (m, rho) = (self.mass, &self.density);
+        self.fluid_pairs
+            .par_iter()
+            .enumerate()
+            .map(|(i, fp)| {
+                let (mut num, mut den) = (0.0, 0.0);
+                for p in fp {
+                    let j = p.j as usize;
+                    if rho[j] > 0.0 {
+                        let vw = m / rho[j] * p.w;
+                        num += vw * field[j];
+                        den += vw;
+                    }
+                }
+                if den > 0.0 {
+                    num / den
+                } else {
+                    field[i]
+                }
+            })
+            .collect()
+    }
+
     /// The CFL time step for the current velocities.
     pub fn cfl_dt(&self) -> f64 {
         let vmax = self.v.iter().map(|v| dot(*v, *v)).fold(0.0, f64::max).sqrt();
@@ -647,4 +682,61 @@ pub fn lattice_kernel_sum(kernel: &CubicSpline, d: f64, active: [bool; 3]) -> f6
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sph::scene::lattice_block;
+
+    /// A jittered 2D block: the interpolant keeps a constant exactly and a linear field to the
+    /// kernel's first-order accuracy away from the free surface.
+    #[test]
+    fn interpolate_keeps_constant_and_linear_fields() {
+        let d = 0.01;
+        let cfg = SolverConfig::new(2, d);
+        let mut x = lattice_block([0.0; 3], [0.2, 0.2, 0.0], d, cfg.active_axes());
+        let mut state = 0x9e3779b97f4a7c15u64;
+        for p in &mut x {
+            for c in p.iter_mut().take(2) {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                *c += 0.1 * d * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+            }
+        }
+        let v = vec![[0.0; 3]; x.len()];
+        let s = Solver::new(cfg, x, v, Vec::new()).unwrap();
+        let constant = s.interpolate(&vec![3.5; s.len()]);
+        assert!(constant.iter().all(|a| (a - 3.5).abs() < 1e-12), "a constant field changed");
+        let field: Vec<f64> = s.x.iter().map(|p| 2.0 + 30.0 * p[0] - 50.0 * p[1]).collect();
+        let smooth = s.interpolate(&field);
+        let mut worst = 0.0f64;
+        for (i, p) in s.x.iter().enumerate() {
+            if p[0] > 0.03 && p[0] < 0.17 && p[1] > 0.03 && p[1] < 0.17 {
+                worst = worst.max((smooth[i] - field[i]).abs());
+            }
+        }
+        // Jitter ±0.05 d: the interpolant's error is about |∇a| · 0.05 d ≈ 0.03.
+        assert!(worst < 0.05, "linear field off by {worst} in the interior");
+    }
+
+    /// The odd–even mode between rows of a lattice is damped to about a third (self weight 1,
+    /// four neighbours at d of 1/4 and four at √2·d of 0.05 for the cubic spline of support 2d:
+    /// (1 + 0.5 − 0.5 − 0.2) / 2.2 = 0.36).
+    #[test]
+    fn interpolate_damps_the_odd_even_mode() {
+        let d = 0.01;
+        let cfg = SolverConfig::new(2, d);
+        let x = lattice_block([0.0; 3], [0.2, 0.2, 0.0], d, cfg.active_axes());
+        let v = vec![[0.0; 3]; x.len()];
+        let s = Solver::new(cfg, x, v, Vec::new()).unwrap();
+        let row = |p: &[f64; 3]| (p[1] / d).floor() as i64;
+        let field: Vec<f64> = s.x.iter().map(|p| if row(p) % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let smooth = s.interpolate(&field);
+        for (i, p) in s.x.iter().enumerate() {
+            if p[0] > 0.03 && p[0] < 0.17 && p[1] > 0.03 && p[1] < 0.17 {
+                let ratio = smooth[i] / field[i];
+                assert!((ratio - 0.363).abs() < 0.01, "row {}: damped to {ratio}", row(p));
+            }
+        }
+    }
 }
