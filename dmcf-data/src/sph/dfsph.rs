@@ -70,6 +70,9 @@ pub struct SolverConfig {
     /// carried by a checkerboard of pressures.
     #[serde(default = "one")]
     pub boundary_pressure_factor: f64,
+    /// XSPH coefficient against the (resting) boundary particles: wall friction, 0 = free slip.
+    #[serde(default)]
+    pub boundary_viscosity: f64,
 }
 
 fn two() -> usize {
@@ -154,6 +157,7 @@ impl SolverConfig {
             divergence_solver: true,
             error_norm: ErrorNorm::Mean,
             boundary_pressure_factor: 1.0,
+            boundary_viscosity: 0.0,
         }
     }
 
@@ -504,22 +508,31 @@ impl Solver {
 
     /// Symmetric XSPH: `v_i += c Σ_j (2m / (ρ_i + ρ_j)) (v_j − v_i) W_ij`.
     fn viscosity(&mut self) {
-        let c = self.config.viscosity;
-        if c == 0.0 {
+        let (c, cb) = (self.config.viscosity, self.config.boundary_viscosity);
+        if c == 0.0 && cb == 0.0 {
             return;
         }
-        let (m, v, rho) = (self.mass, &self.v, &self.density);
+        let (m, v, rho, psi) = (self.mass, &self.v, &self.density, &self.boundary_psi);
         let dv: Vec<[f64; 3]> = self
             .fluid_pairs
             .par_iter()
+            .zip(&self.boundary_pairs)
             .enumerate()
-            .map(|(i, fp)| {
+            .map(|(i, (fp, bp))| {
                 let mut a = [0.0; 3];
                 for p in fp {
                     let j = p.j as usize;
                     let s = c * 2.0 * m / (rho[i] + rho[j]) * p.w;
                     for k in 0..3 {
                         a[k] += s * (v[j][k] - v[i][k]);
+                    }
+                }
+                if cb != 0.0 && rho[i] > 0.0 {
+                    for p in bp {
+                        let s = cb * psi[p.j as usize] / rho[i] * p.w;
+                        for k in 0..3 {
+                            a[k] -= s * v[i][k];
+                        }
                     }
                 }
                 a
@@ -738,5 +751,28 @@ mod tests {
                 assert!((ratio - 0.363).abs() < 0.01, "row {}: damped to {ratio}", row(p));
             }
         }
+    }
+
+    /// A layer of fluid sliding along a floor: free-slip walls leave its tangential momentum
+    /// nearly untouched, wall friction takes a clear share of it; neither changes the mass.
+    #[test]
+    fn wall_friction_slows_sliding_fluid() {
+        let d = 0.01;
+        let slide = |friction: f64| {
+            let mut cfg = SolverConfig::new(2, d);
+            cfg.boundary_viscosity = friction;
+            cfg.viscosity = 0.0;
+            let active = cfg.active_axes();
+            let x = lattice_block([0.3, 0.0, 0.0], [0.5, 0.04, 0.0], d, active);
+            let floor = lattice_block([0.0, -0.02, 0.0], [1.0, 0.0, 0.0], d, active);
+            let v = vec![[0.5, 0.0, 0.0]; x.len()];
+            let mut s = Solver::new(cfg, x, v, floor).unwrap();
+            let p0 = s.momentum()[0];
+            s.advance(0.1).unwrap();
+            s.momentum()[0] / p0
+        };
+        let (slip, sticky) = (slide(0.0), slide(0.1));
+        assert!(slip > 0.97, "free slip lost {:.1} % of the momentum", 100.0 * (1.0 - slip));
+        assert!(sticky < 0.9 * slip, "wall friction kept {sticky:.3} of the momentum (free slip {slip:.3})");
     }
 }
