@@ -658,10 +658,18 @@ impl Solver {
     }
 
     /// Advances by `duration` seconds in CFL sub-steps, landing exactly on the end time.
+    ///
+    /// The remaining time is split into equal sub-steps no longer than the CFL step, so the last
+    /// one is never a sliver: each solver pass removes the compression left in the fluid within
+    /// its step, a velocity change of about `compression · spacing / dt`, and a 0.6 µs remainder
+    /// once threw particles in a wall corner at 160 m/s (1.7 % compression, 2D, 5 mm).
     pub fn advance(&mut self, duration: f64) -> Result<(), SolverError> {
         let end = self.time + duration;
         while end - self.time > 1e-12 {
-            self.substep(end - self.time)?;
+            let remaining = end - self.time;
+            // (The tolerance keeps a frame of exactly k CFL steps at k steps despite round-off.)
+            let steps = (remaining / self.cfl_dt() - 1e-9).ceil().max(1.0);
+            self.substep(remaining / steps)?;
         }
         Ok(())
     }
