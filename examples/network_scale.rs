@@ -2,7 +2,7 @@
 //! imported from `tests/fixtures/dmcf`) on a `block3d` scene of a given particle count:
 //!
 //! ```text
-//! cargo run --release --example network_scale -- --particles 100000 [--steps 3] [--threads 1] [--chunk ROWS] [--json]
+//! cargo run --release --example network_scale -- --particles 100000 [--steps 3] [--threads 1] [--chunk ROWS] [--kd-tree] [--json]
 //! ```
 //!
 //! The block (lattice spacing 0.05 m, the model's particle radius 0.025 m) rests on the floor
@@ -40,6 +40,9 @@ struct Args {
     /// Evaluate in chunks of this many queries (bounded edge memory; 0 = the whole scene).
     #[arg(long, default_value_t = 0)]
     chunk: usize,
+    /// Neighbour searches through the k-d tree only (the cell grid's baseline).
+    #[arg(long)]
+    kd_tree: bool,
 }
 
 /// Peak resident set size of this process, bytes (Linux `VmHWM`; 0 elsewhere).
@@ -67,6 +70,9 @@ fn main() -> anyhow::Result<()> {
     let mut net = import_dmcf(&root.join("dmcf/liquid3d_weights.safetensors"), &cfg, &dev)?;
 
     net.chunk_rows = (args.chunk > 0).then_some(args.chunk);
+    if args.kd_tree {
+        net.finder = dmcf_core::neighbors::FinderKind::KdTree;
+    }
     let t0 = Instant::now();
     let family = Family::Block3d(Block3d { particles: args.particles, particle_radius: 0.025, drop_height: 0.0 });
     let init = family.scene(0, 0);
@@ -94,16 +100,17 @@ fn main() -> anyhow::Result<()> {
                 "particles": pos.len(), "boundary": scene.boundary.len(), "steps": args.steps,
                 "threads": rayon::current_num_threads(), "setup_s": setup,
                 "step_s": step, "search_s": search, "stencils_s": stencils, "network_s": network,
-                "integrate_s": integrate, "peak_rss_gib": rss, "chunk": args.chunk,
+                "integrate_s": integrate, "peak_rss_gib": rss, "chunk": args.chunk, "kd_tree": args.kd_tree,
             })
         );
     } else {
         println!(
-            "{} fluid + {} wall particles, {} thread(s), chunk {}: {step:.2} s per step (median of {}; search {search:.2}, stencils {stencils:.3}, layers {network:.2}, integrate {integrate:.3}); peak RSS {rss:.2} GiB",
+            "{} fluid + {} wall particles, {} thread(s), chunk {}, {}: {step:.2} s per step (median of {}; search {search:.2}, stencils {stencils:.3}, layers {network:.2}, integrate {integrate:.3}); peak RSS {rss:.2} GiB",
             pos.len(),
             scene.boundary.len(),
             rayon::current_num_threads(),
             args.chunk,
+            if args.kd_tree { "k-d tree" } else { "cell grid where it pays" },
             args.steps
         );
     }

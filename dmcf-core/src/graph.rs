@@ -10,9 +10,7 @@ use burn::tensor::{DType, Device};
 use crate::ascc::AsccConfig;
 use crate::cconv::CConvConfig;
 use crate::filter::{FilterGeometry, Window};
-use crate::neighbors::{
-    check_inputs, fixed_radius_search_in, flat_axes, NeighborError, NeighborList, NeighborSearch, Point,
-};
+use crate::neighbors::{check_inputs, flat_axes, FinderKind, NeighborError, NeighborList, NeighborSearch, Point};
 use crate::stencil::Chunks;
 use crate::stencil::{DeviceStencil, Stencil};
 
@@ -33,13 +31,15 @@ pub struct StepGraph {
     lists: HashMap<ListKey, Arc<NeighborList>>,
     stencils: HashMap<String, Arc<DeviceStencil>>,
     pub timings: GraphTimings,
-    /// Search without the axes all points agree on (see [`fixed_radius_search_in`]).
+    /// Search without the axes all points agree on (see [`crate::neighbors::fixed_radius_search_in`]).
     pub reduce_flat_axes: bool,
     /// With `Some(rows)`, a stencil over more than `rows` queries is chunked: its edges are
     /// searched `rows` queries at a time inside each layer and dropped after use, so peak
     /// memory holds one chunk's edges instead of the scene's (inference only; the search then
     /// counts as layer time, once per layer instead of once per step).
     pub chunk_rows: Option<usize>,
+    /// Candidate finder of the searches (identical lists; see [`FinderKind`]).
+    pub finder: FinderKind,
     searches: HashMap<(usize, usize), Arc<NeighborSearch>>,
 }
 
@@ -53,6 +53,7 @@ impl StepGraph {
             timings: GraphTimings::default(),
             reduce_flat_axes: true,
             chunk_rows: None,
+            finder: FinderKind::Auto,
             searches: HashMap::new(),
         }
     }
@@ -89,14 +90,9 @@ impl StepGraph {
         if let Some(nl) = self.lists.get(&key) {
             return Ok(nl.clone());
         }
+        let search = self.search(data, queries, radius)?;
         let t0 = Instant::now();
-        let nl = Arc::new(fixed_radius_search_in(
-            &self.sets[data],
-            &self.sets[queries],
-            radius,
-            ignore_query_point,
-            self.reduce_flat_axes,
-        )?);
+        let nl = Arc::new(search.search(&self.sets[data], &self.sets[queries], radius, ignore_query_point));
         self.timings.search += t0.elapsed();
         self.lists.insert(key, nl.clone());
         Ok(nl)
@@ -108,8 +104,9 @@ impl StepGraph {
         self.chunk_rows.map(|rows| rows.max(1)).filter(|&rows| self.sets[queries].len() > rows)
     }
 
-    /// The tree over set `data` for queries from set `queries` within `radius` (the tree is
-    /// built once per pair of sets; the inputs are checked as by a whole search).
+    /// The search structure over set `data` for queries from set `queries` within `radius`
+    /// (built once per pair of sets, its grids once per radius; the inputs are checked as by a
+    /// whole search).
     fn search(&mut self, data: usize, queries: usize, radius: f32) -> Result<Arc<NeighborSearch>, NeighborError> {
         let (d, q) = (&self.sets[data], &self.sets[queries]);
         check_inputs(d, q, radius)?;
@@ -118,7 +115,7 @@ impl StepGraph {
         }
         let t0 = Instant::now();
         let flat = if self.reduce_flat_axes { flat_axes(d, q) } else { [false; 3] };
-        let s = Arc::new(NeighborSearch::with_flat_axes(d, flat)?);
+        let s = Arc::new(NeighborSearch::with_finder(d, flat, self.finder)?);
         self.timings.search += t0.elapsed();
         self.searches.insert((data, queries), s.clone());
         Ok(s)

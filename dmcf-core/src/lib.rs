@@ -21,6 +21,7 @@
 
 pub mod ascc;
 pub mod cconv;
+pub mod cell_grid;
 pub mod conv_kernel;
 pub mod device;
 pub mod error;

@@ -9,10 +9,14 @@
 //! (data set, query set, radius) shares: offsets per query, neighbour indices, relative
 //! positions `d = p − x` (neighbour minus centre) and `|d|²`.
 
+use std::sync::{Arc, Mutex};
+
 use kiddo::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 use thiserror::Error;
+
+use crate::cell_grid::CellGrid;
 
 /// A point position, metres. Unused dimensions are 0.
 pub type Point = [f32; 3];
@@ -199,16 +203,43 @@ pub fn fixed_radius_search_in(
     Ok(NeighborSearch::with_flat_axes(data, flat)?.search(data, queries, radius, ignore_query_point))
 }
 
-/// A k-d tree over one data set, queried as often as needed (e.g. chunk by chunk, so that a
-/// large scene's edges never exist all at once). Axes marked flat are left out of the tree.
+/// Which structure finds the candidates of a search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FinderKind {
+    /// The cell grid where it can be built within its cell budget, else the k-d tree.
+    #[default]
+    Auto,
+    /// Always the k-d tree.
+    KdTree,
+    /// The cell grid where it can be built (else the k-d tree).
+    Grid,
+}
+
+/// Largest cell grid, in cells per data point (plus a floor for tiny sets): beyond it the data
+/// is sparse for the radius and the k-d tree wins.
+const GRID_CELLS_PER_POINT: usize = 8;
+
+/// A search structure over one data set, queried as often as needed (e.g. chunk by chunk, so
+/// that a large scene's edges never exist all at once): a k-d tree (kiddo) built once, and per
+/// search radius a [`CellGrid`] built on first use. Axes marked flat are left out of both.
 pub struct NeighborSearch {
     finder: Finder,
+    kind: FinderKind,
+    flat: [bool; 3],
+    /// `(radius bits, grid)` of the radii searched so far (`None`: no grid within the budget).
+    grids: Mutex<Vec<(u32, Option<Arc<CellGrid>>)>>,
 }
 
 impl NeighborSearch {
     /// The tree over `data` without the axes `flat` (all of `data` and every later query must
     /// agree on them: see [`flat_axes`]).
     pub fn with_flat_axes(data: &[Point], flat: [bool; 3]) -> Result<Self, NeighborError> {
+        Self::with_finder(data, flat, FinderKind::Auto)
+    }
+
+    /// [`NeighborSearch::with_flat_axes`] with the candidate finder chosen by `kind` (both
+    /// give identical lists; for benchmarks and tests).
+    pub fn with_finder(data: &[Point], flat: [bool; 3], kind: FinderKind) -> Result<Self, NeighborError> {
         check_finite("data", data)?;
         if data.len() > u32::MAX as usize {
             return Err(NeighborError::TooManyPoints(data.len()));
@@ -221,7 +252,22 @@ impl NeighborSearch {
             [a, b] => Finder::D2(AxisTree::new(data, [a, b])?),
             _ => Finder::D3(AxisTree::new(data, [0, 1, 2])?),
         };
-        Ok(NeighborSearch { finder })
+        Ok(NeighborSearch { finder, kind, flat, grids: Mutex::new(Vec::new()) })
+    }
+
+    /// The cell grid of `data` for `radius`, built on first use; `None` where the k-d tree is used.
+    fn grid(&self, data: &[Point], radius: f32) -> Option<Arc<CellGrid>> {
+        if self.kind == FinderKind::KdTree || matches!(self.finder, Finder::All(_)) {
+            return None;
+        }
+        let mut grids = self.grids.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, g)) = grids.iter().find(|(bits, _)| *bits == radius.to_bits()) {
+            return g.clone();
+        }
+        let budget = GRID_CELLS_PER_POINT * data.len() + 4096;
+        let g = CellGrid::new(data, radius, self.flat, budget).map(Arc::new);
+        grids.push((radius.to_bits(), g.clone()));
+        g
     }
 
     /// The neighbours in `data` (the set the tree was built on) of every point of `queries`;
@@ -231,6 +277,9 @@ impl NeighborSearch {
         // The tree computes distances its own way; widen its radius so that no point our exact
         // test accepts is missed, then filter exactly below.
         let r2_wide = r2 * (1.0 + 1e-5) + f32::MIN_POSITIVE;
+        if let Some(g) = self.grid(data, radius) {
+            return search_grid(&g, data, queries, radius, ignore_query_point);
+        }
         let finder = &self.finder;
         // Blocks of queries in parallel, each writing its own flat runs (no per-query vectors
         // survive), then one concatenation.
@@ -289,6 +338,52 @@ impl NeighborSearch {
         let nl = NeighborList { radius, ignore_query_point, num_data: data.len(), offsets, indices, rel, dist2 };
         nl
     }
+}
+
+/// [`NeighborSearch::search`] through a cell grid, in two passes: count every query's
+/// neighbours, then write each query's run straight into its place in the final arrays (in
+/// parallel over blocks of queries). No per-block buffers are grown and copied: on the 3D
+/// network's lists, growing and copying them was a third of the search.
+fn search_grid(grid: &CellGrid, data: &[Point], queries: &[Point], radius: f32, ignore: bool) -> NeighborList {
+    let r2 = radius * radius;
+    let counts: Vec<usize> = queries.par_iter().map(|x| grid.count(x, r2, ignore)).collect();
+    let mut offsets = Vec::with_capacity(queries.len() + 1);
+    offsets.push(0);
+    for &c in &counts {
+        offsets.push(offsets.last().unwrap() + c);
+    }
+    let total = *offsets.last().unwrap();
+    let (mut indices, mut rel, mut dist2) = (vec![0u32; total], vec![[0.0f32; 3]; total], vec![0.0f32; total]);
+    const BLOCK: usize = 256;
+    let mut parts = Vec::with_capacity(queries.len().div_ceil(BLOCK));
+    let (mut ri, mut rr, mut rd) = (&mut indices[..], &mut rel[..], &mut dist2[..]);
+    for q0 in (0..queries.len()).step_by(BLOCK) {
+        let q1 = (q0 + BLOCK).min(queries.len());
+        let k = offsets[q1] - offsets[q0];
+        let (a, rest_i) = std::mem::take(&mut ri).split_at_mut(k);
+        let (b, rest_r) = std::mem::take(&mut rr).split_at_mut(k);
+        let (c, rest_d) = std::mem::take(&mut rd).split_at_mut(k);
+        (ri, rr, rd) = (rest_i, rest_r, rest_d);
+        parts.push((q0..q1, a, b, c));
+    }
+    parts.into_par_iter().for_each(|(range, idx, rel, d2)| {
+        let base = offsets[range.start];
+        for i in range {
+            let x = &queries[i];
+            let run = offsets[i] - base..offsets[i + 1] - base;
+            let slot = &mut idx[run.clone()];
+            let mut n = 0;
+            grid.visit(x, r2, ignore, |j| {
+                slot[n] = j;
+                n += 1;
+            });
+            slot.sort_unstable();
+            for ((&j, d), dd) in slot.iter().zip(&mut rel[run.clone()]).zip(&mut d2[run]) {
+                (*d, *dd) = rel_and_dist2(&data[j as usize], x);
+            }
+        }
+    });
+    NeighborList { radius, ignore_query_point: ignore, num_data: data.len(), offsets, indices, rel, dist2 }
 }
 
 /// O(N·M) reference search with the same inclusion test; for tests and tiny sets.
@@ -355,6 +450,30 @@ mod tests {
                 p
             })
             .collect()
+    }
+
+    /// The k-d tree and the cell grid give identical lists (order included), for radii with a
+    /// handful to hundreds of neighbours, queries beyond the data, and every dimension.
+    #[test]
+    fn grid_and_tree_give_identical_lists() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for &(n, m, dims) in &[(2000, 700, 3), (1500, 400, 2), (300, 120, 1)] {
+            let data = random_points(&mut rng, n, dims, 1.0);
+            let mut queries = random_points(&mut rng, m, dims, 1.4);
+            queries.extend_from_slice(&data[..50]);
+            let flat = flat_axes(&data, &queries);
+            let tree = NeighborSearch::with_finder(&data, flat, FinderKind::KdTree).unwrap();
+            let grid = NeighborSearch::with_finder(&data, flat, FinderKind::Grid).unwrap();
+            for &r in &[0.08f32, 0.15, 0.35] {
+                assert!(grid.grid(&data, r).is_some(), "{dims}D r {r}: no grid");
+                for ignore in [false, true] {
+                    let a = tree.search(&data, &queries, r, ignore);
+                    let b = grid.search(&data, &queries, r, ignore);
+                    assert!(a.num_edges() > 0, "{dims}D r {r}: no edges");
+                    assert_eq!(a, b, "{dims}D r {r} ignore {ignore}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -18,7 +18,7 @@ pub use input::{NetworkError, StepInput, StepOutput};
 pub use skips::Skips;
 
 use crate::graph::StepGraph;
-use crate::neighbors::Point;
+use crate::neighbors::{FinderKind, Point};
 use dlf::DlfNet;
 use hierarchy::HierNet;
 
@@ -36,6 +36,9 @@ pub struct Network {
     /// for very large scenes, inference only; see [`StepGraph::chunk_rows`]). `None`: whole.
     #[module(skip)]
     pub chunk_rows: Option<usize>,
+    /// Candidate finder of the neighbour searches (identical lists; benchmarks compare them).
+    #[module(skip)]
+    pub finder: FinderKind,
 }
 
 /// Burn's random generator is one per device and process: initialisations hold this lock so
@@ -63,13 +66,21 @@ impl Network {
             Variant::Cconv => (Some(DlfNet::init(config, device)), None),
             Variant::Ascc | Variant::Nosym => (None, Some(HierNet::init(config, device))),
         };
-        Network { dlf, hier, config: config.clone(), skips: Skips::default(), chunk_rows: None }
+        Network {
+            dlf,
+            hier,
+            config: config.clone(),
+            skips: Skips::default(),
+            chunk_rows: None,
+            finder: FinderKind::Auto,
+        }
     }
 
     /// Position corrections Δx `[N, 3]` for the fluid at `(x*, v*)`.
     pub fn correction(&self, input: &StepInput, graph: &mut StepGraph) -> Result<StepOutput, NetworkError> {
         graph.reduce_flat_axes = self.skips.flat_axes;
         graph.chunk_rows = self.chunk_rows;
+        graph.finder = self.finder;
         match (&self.dlf, &self.hier) {
             (Some(n), _) => n.forward(&self.config, &self.skips, input, graph),
             (None, Some(n)) => n.forward(&self.config, &self.skips, input, graph),
