@@ -1,25 +1,10 @@
 //! The trainer end to end on a tiny generated 1D column dataset: a resumed run continues
 //! bit-for-bit (2 × 50 steps = 100 steps). Alone in its process (see `train_errors.rs`).
 
-use std::path::Path;
-
 mod common;
 
-use common::train_data::{config, dataset};
+use common::train_data::{config, dataset, log};
 use dmcf_train::trainer::Trainer;
-
-/// The log without wall-clock times.
-fn log(path: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("seconds");
-            v
-        })
-        .collect()
-}
 
 #[test]
 fn resumed_training_equals_the_uninterrupted_run() {

@@ -20,9 +20,9 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::NdArray;
 use burn::backend::TensorMetadata;
 use burn::backend::{backend_extension, Autodiff, AutodiffBackend, Backend, Dispatch};
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 
-use crate::conv_kernel::{self, ConvKind, Real};
+use crate::conv_kernel::{self, ConvKind};
 use crate::stencil::Stencil;
 
 /// Waits for a future the backend has already completed (NdArray reads are synchronous).
@@ -64,18 +64,71 @@ pub trait FusedConvBackend: Backend {
     ) -> FloatTensor<Self>;
 }
 
-/// A rank-2 NdArray tensor's values and shape, read in the dtype the kernel runs in.
+/// A rank-2 float tensor's values (row-major) and shape.
 struct Host {
-    data: TensorData,
+    values: Values,
     rows: usize,
     cols: usize,
 }
 
-fn host(t: FloatTensor<NdArray>, what: &str) -> Host {
-    let data = ready(NdArray::float_into_data(t)).expect("NdArray tensor read");
-    let shape = data.shape().to_vec();
+enum Values {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// Row-major values of a rank-2 array view: one `memcpy` when it is contiguous, else a copy
+/// through the 2D layout. (`into_data` of an array that autodiff or the model also holds —
+/// nearly every input here — iterates element by element over a dynamic-rank view: it was a
+/// quarter of a small-scene training step.)
+fn rows_of<E: Copy>(view: ndarray::ArrayViewD<'_, E>, what: &str) -> (Vec<E>, usize, usize) {
+    let shape = view.shape().to_vec();
     assert_eq!(shape.len(), 2, "fused conv: {what} must be rank 2, got shape {shape:?}");
-    Host { data, rows: shape[0], cols: shape[1] }
+    let values = match view.as_slice() {
+        Some(s) => s.to_vec(),
+        None => {
+            let v2 = view.into_dimensionality::<ndarray::Ix2>().expect("rank 2");
+            v2.as_standard_layout().iter().copied().collect()
+        }
+    };
+    (values, shape[0], shape[1])
+}
+
+fn host(t: FloatTensor<NdArray>, what: &str) -> Host {
+    use burn::backend::ndarray::NdArrayTensor;
+    let (values, rows, cols) = match &t {
+        NdArrayTensor::F32(s) => {
+            let (v, r, c) = rows_of(s.view(), what);
+            (Values::F32(v), r, c)
+        }
+        NdArrayTensor::F64(s) => {
+            let (v, r, c) = rows_of(s.view(), what);
+            (Values::F64(v), r, c)
+        }
+        _ => {
+            // Other float dtypes: through TensorData, converted to f32.
+            let data = ready(NdArray::float_into_data(t)).expect("NdArray tensor read");
+            let shape = data.shape().to_vec();
+            assert_eq!(shape.len(), 2, "fused conv: {what} must be rank 2, got shape {shape:?}");
+            let v = data.convert::<f32>().into_vec::<f32>().expect("converted float data");
+            (Values::F32(v), shape[0], shape[1])
+        }
+    };
+    Host { values, rows, cols }
+}
+
+impl Values {
+    fn into_f32(self) -> Vec<f32> {
+        match self {
+            Values::F32(v) => v,
+            Values::F64(v) => v.into_iter().map(|x| x as f32).collect(),
+        }
+    }
+    fn into_f64(self) -> Vec<f64> {
+        match self {
+            Values::F32(v) => v.into_iter().map(f64::from).collect(),
+            Values::F64(v) => v,
+        }
+    }
 }
 
 /// Runs `f` on the values of `inputs` in f64 if the first is f64, else in f32, and wraps the
@@ -87,18 +140,14 @@ fn run(
     f32_op: impl FnOnce(&[Vec<f32>]) -> Vec<f32>,
     f64_op: impl FnOnce(&[Vec<f64>]) -> Vec<f64>,
 ) -> FloatTensor<NdArray> {
-    let out = if inputs.first().is_some_and(|h| h.data.dtype() == DType::F64) {
-        let vals: Vec<Vec<f64>> = inputs.into_iter().map(|h| values::<f64>(h.data)).collect();
+    let out = if inputs.first().is_some_and(|h| matches!(h.values, Values::F64(_))) {
+        let vals: Vec<Vec<f64>> = inputs.into_iter().map(|h| h.values.into_f64()).collect();
         TensorData::new(f64_op(&vals), shape)
     } else {
-        let vals: Vec<Vec<f32>> = inputs.into_iter().map(|h| values::<f32>(h.data)).collect();
+        let vals: Vec<Vec<f32>> = inputs.into_iter().map(|h| h.values.into_f32()).collect();
         TensorData::new(f32_op(&vals), shape)
     };
     NdArray::float_from_data(out, device)
-}
-
-fn values<T: Real + burn::tensor::Element>(data: TensorData) -> Vec<T> {
-    data.convert::<T>().into_vec::<T>().expect("converted float data")
 }
 
 #[allow(deprecated)]
@@ -267,6 +316,50 @@ mod tests {
             from_values((0..o.len()).map(|x| ((x * 7919) % 13) as f64 - 6.0).collect(), out.dims(), &ad, DType::F32);
         let grads = (out * weights).sum().backward();
         [o, values(ft.grad(&grads).unwrap()), values(kt.grad(&grads).unwrap())]
+    }
+
+    /// Inputs that are views (a transposed feature matrix, a kernel sliced out of a larger one)
+    /// and f64 inputs read the same values as contiguous f32 ones.
+    #[test]
+    fn strided_and_f64_inputs_read_the_same_values() {
+        let mut r = rng(5);
+        let (m, n, rad, cin, cout) = (300, 200, 0.1, 4, 5);
+        let side = side_for(m, 3, rad, 25.0);
+        let (data, queries) = (uniform(&mut r, m, 3, side), uniform(&mut r, n, 3, side));
+        let mut cfg = CConvConfig::new(cin, cout, rad);
+        cfg.kernel_size = [4, 4, 4];
+        let st = Arc::new(cfg.stencil(fixed_radius_search(&data, &queries, rad, false).unwrap()));
+        let dev = Device::ndarray();
+        let f: Vec<f64> = values(normal_tensor(&mut r, vec![m, cin], &dev, DType::F64));
+        let k: Vec<f64> = values(normal_tensor(&mut r, vec![64 * cin, cout + 2], &dev, DType::F64));
+        let kernel = |dtype| from_values(k.clone(), [64, cin, cout + 2], &dev, dtype).narrow(2, 1, cout);
+        let plain = values(super::conv(
+            from_values(f.clone(), [m, cin], &dev, DType::F32),
+            kernel(DType::F32),
+            st.clone(),
+            crate::conv_kernel::ConvKind::Plain,
+        ));
+        // The same features stored transposed and read through a transposed view.
+        let mut ft = vec![0.0; m * cin];
+        for i in 0..m {
+            for c in 0..cin {
+                ft[c * m + i] = f[i * cin + c];
+            }
+        }
+        let strided = values(super::conv(
+            from_values(ft, [cin, m], &dev, DType::F32).transpose(),
+            kernel(DType::F32),
+            st.clone(),
+            crate::conv_kernel::ConvKind::Plain,
+        ));
+        assert_eq!(plain, strided, "a transposed view read different values");
+        let double = values(super::conv(
+            from_values(f.clone(), [m, cin], &dev, DType::F64),
+            kernel(DType::F64),
+            st,
+            crate::conv_kernel::ConvKind::Plain,
+        ));
+        assert!(normwise(&plain, &double) < 1e-6, "f64 differs from f32 by {:e}", normwise(&plain, &double));
     }
 
     /// The fused kernel equals the generic tensor-op path (forward and both gradients) to 1e-6

@@ -66,6 +66,9 @@ fn d_nscale() -> f64 {
 fn d_gamma() -> f64 {
     0.5
 }
+fn d_workers() -> usize {
+    1
+}
 fn d_jitter() -> f32 {
     5e-4
 }
@@ -131,6 +134,12 @@ pub struct TrainSection {
     /// Seed of everything random in training.
     #[serde(default)]
     pub seed: u64,
+    /// Data-parallel workers: the scenes of a batch are split over this many threads, each
+    /// with its own replica of the model (its own autodiff graph), and their gradients are
+    /// summed before the optimiser step. 1 = one graph for the whole batch. The random draws
+    /// and the loss are those of 1 worker; gradients agree to float round-off.
+    #[serde(default = "d_workers")]
+    pub workers: usize,
     /// Checkpoint every N steps.
     #[serde(default = "d_every")]
     pub checkpoint_every: usize,
@@ -303,6 +312,9 @@ impl TrainConfig {
         let t = &self.train;
         if t.batch == 0 {
             return Err("train.batch: must be at least 1".into());
+        }
+        if t.workers == 0 {
+            return Err("train.workers: must be at least 1".into());
         }
         if t.windows.is_empty() || t.windows.contains(&0) || t.window_bounds.len() + 1 != t.windows.len() {
             return Err("train.windows / train.window_bounds: need k+1 positive windows for k bounds".into());

@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use dmcf_core::simulator::{first_non_finite, host_points, rollout, step, tensor_points, Scene};
 use dmcf_core::Network;
@@ -39,6 +39,20 @@ pub struct StepLog {
     pub window: usize,
     pub warmup: usize,
     pub seconds: f64,
+}
+
+/// The random choices of one batch element (see `Trainer::plan_sample`).
+struct SamplePlan {
+    /// Index into the train split.
+    scene: usize,
+    /// Warm-up steps W (at most; stopped early on a rising density error).
+    warmup: usize,
+    /// Start frame.
+    start: usize,
+    /// Rotation about the gravity axis, radians.
+    angle: f32,
+    /// Jitter draws, one per particle and active axis (empty: no jitter), metres.
+    jitter: Vec<f32>,
 }
 
 /// A training run.
@@ -104,6 +118,129 @@ impl Trainer {
         ChaCha8Rng::seed_from_u64(self.cfg.train.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64)
     }
 
+    /// The random choices of one batch element of step `k`, drawn in the order of a sequential
+    /// batch (scene, warm-up, start frame, rotation, jitter), so that any split of the batch
+    /// over workers sees the same numbers.
+    fn plan_sample(&self, rng: &mut ChaCha8Rng, len: usize, wmax: usize) -> Result<SamplePlan> {
+        let t = &self.cfg.train;
+        let scene = rng.gen_range(0..self.train.len());
+        let sd = &self.train[scene];
+        let frames = sd.frames.len();
+        if frames < len + 1 {
+            bail!("{}: {frames} frames, training needs at least T + 1 = {}", sd.file.display(), len + 1);
+        }
+        let warmup = rng.gen_range(0..=wmax).min(frames - 1 - len);
+        let start = rng.gen_range(0..=frames - 1 - len - warmup);
+        let angle = if t.rotate { rng.gen_range(0.0..std::f32::consts::TAU) } else { 0.0 };
+        let mut jitter = Vec::new();
+        if t.jitter > 0.0 {
+            let normal = Normal::new(0.0f32, t.jitter).expect("positive σ");
+            let axes = self.cfg.model.active_axes().len();
+            jitter = (0..sd.frames[start].pos.len() * axes).map(|_| normal.sample(rng)).collect();
+        }
+        Ok(SamplePlan { scene, warmup, start, angle, jitter })
+    }
+
+    /// The loss of one batch element (`[1]`, weighted mean over its T frames) through `model`,
+    /// and the warm-up steps it took; `inference` runs the warm-up.
+    fn sample_loss(
+        &self,
+        model: &Network,
+        inference: &Network,
+        plan: &SamplePlan,
+        k: usize,
+        weights: &[f64],
+    ) -> Result<(Tensor<1>, usize)> {
+        let t = &self.cfg.train;
+        let sd = &self.train[plan.scene];
+        let (start, w, len) = (plan.start, plan.warmup, weights.len());
+        let scene = rotate_scene(&sd.scene, plan.angle);
+        let rot = |p: &[P3]| rotate_y(p, plan.angle);
+
+        // Warm-up without gradients.
+        let mut pos = rot(&sd.frames[start].pos);
+        let mut vel = rot(&sd.frames[start].vel);
+        let mut warm = 0;
+        let mut last_err = f64::INFINITY;
+        let dev_inner = self.device.clone().inner();
+        while warm < w {
+            let s = step(inference, &scene, tensor_points(&pos, &dev_inner), tensor_points(&vel, &dev_inner), warm)
+                .with_context(|| format!("warm-up of {} at frame {}", sd.name(), start + warm))?;
+            let p = host_points(s.pos);
+            let truth = rot(&sd.frames[start + warm + 1].pos);
+            let err = max_density_deviation(&p, &truth, &scene.boundary, self.cfg.model.radii[0]);
+            pos = p;
+            vel = host_points(s.vel);
+            warm += 1;
+            if err > t.max_density_error && err > last_err {
+                break;
+            }
+            last_err = err;
+        }
+
+        // Jitter on the input positions (drawn in `plan_sample`).
+        if !plan.jitter.is_empty() {
+            let axes = self.cfg.model.active_axes();
+            let mut noise = plan.jitter.iter();
+            for p in pos.iter_mut() {
+                for &a in axes {
+                    p[a] += *noise.next().expect("one draw per particle and axis");
+                }
+            }
+        }
+
+        // T frames with gradients, against the frames after the warm-up.
+        let targets = target_frames(start, warm, len);
+        let mut p = tensor_points(&pos, &self.device);
+        let mut v = tensor_points(&vel, &self.device);
+        let mut sample: Option<Tensor<1>> = None;
+        for (j, &f) in targets.iter().enumerate() {
+            let s = step(model, &scene, p, v, j).with_context(|| format!("step {k}: {} frame {f}", sd.name()))?;
+            let truth = tensor_points(&rot(&sd.frames[f].pos), &self.device);
+            let l =
+                frame_loss(s.pos.clone(), truth, &s.output.fluid_neighbors, t.loss_factor, t.neighbor_scale, t.gamma)
+                    .mul_scalar(weights[j]);
+            sample = Some(match sample {
+                Some(a) => a + l,
+                None => l,
+            });
+            p = s.pos;
+            v = s.vel;
+        }
+        let wsum: f64 = weights.iter().sum();
+        let sample = sample.expect("T ≥ 1").div_scalar(wsum);
+        let value = dmcf_core::device::host_f32(sample.clone().detach())[0];
+        if !value.is_finite() {
+            let pred = host_points(p.detach());
+            let particle = first_non_finite(&pred).map(|i| format!("particle {i}")).unwrap_or("no particle".into());
+            bail!("step {k}: non-finite loss on scene {} (start frame {start}, {particle} non-finite)", sd.name());
+        }
+        Ok((sample, warm))
+    }
+
+    /// Sum of the batch elements `plans` through `model`, divided by the batch size: this
+    /// part's share of the batch loss, and the warm-up steps taken.
+    fn part_loss(
+        &self,
+        model: &Network,
+        plans: &[&SamplePlan],
+        k: usize,
+        weights: &[f64],
+    ) -> Result<(Tensor<1>, usize)> {
+        let inference = model.valid();
+        let mut total: Option<Tensor<1>> = None;
+        let mut warm_sum = 0;
+        for plan in plans {
+            let (sample, warm) = self.sample_loss(model, &inference, plan, k, weights)?;
+            warm_sum += warm;
+            total = Some(match total {
+                Some(a) => a + sample,
+                None => sample,
+            });
+        }
+        Ok((total.expect("a part has a sample").div_scalar(self.cfg.train.batch as f64), warm_sum))
+    }
+
     /// One optimiser step.
     pub fn train_step(&mut self) -> Result<StepLog> {
         let t0 = Instant::now();
@@ -113,97 +250,47 @@ impl Trainer {
         let (len, weights) = window(&t, k);
         let wmax = warmup_max(&t, k);
         let lr = learning_rate(&t, k);
-        let inference = self.model.valid();
-        let mut total: Option<Tensor<1>> = None;
-        let mut warm_sum = 0;
-        for _ in 0..t.batch {
-            let si = rng.gen_range(0..self.train.len());
-            let sd = &self.train[si];
-            let frames = sd.frames.len();
-            if frames < len + 1 {
-                bail!("{}: {frames} frames, training needs at least T + 1 = {}", sd.file.display(), len + 1);
-            }
-            let w = rng.gen_range(0..=wmax).min(frames - 1 - len);
-            let start = rng.gen_range(0..=frames - 1 - len - w);
-            let angle = if t.rotate { rng.gen_range(0.0..std::f32::consts::TAU) } else { 0.0 };
-            let scene = rotate_scene(&sd.scene, angle);
-            let rot = |p: &[P3]| rotate_y(p, angle);
-
-            // Warm-up without gradients.
-            let mut pos = rot(&sd.frames[start].pos);
-            let mut vel = rot(&sd.frames[start].vel);
-            let mut warm = 0;
-            let mut last_err = f64::INFINITY;
-            let dev_inner = self.device.clone().inner();
-            while warm < w {
-                let s =
-                    step(&inference, &scene, tensor_points(&pos, &dev_inner), tensor_points(&vel, &dev_inner), warm)
-                        .with_context(|| format!("warm-up of {} at frame {}", sd.name(), start + warm))?;
-                let p = host_points(s.pos);
-                let truth = rot(&sd.frames[start + warm + 1].pos);
-                let err = max_density_deviation(&p, &truth, &scene.boundary, self.cfg.model.radii[0]);
-                pos = p;
-                vel = host_points(s.vel);
-                warm += 1;
-                if err > t.max_density_error && err > last_err {
-                    break;
-                }
-                last_err = err;
-            }
-            warm_sum += warm;
-
-            // Jitter on the input positions.
-            if t.jitter > 0.0 {
-                let normal = Normal::new(0.0f32, t.jitter).expect("positive σ");
-                for p in pos.iter_mut() {
-                    for &a in self.cfg.model.active_axes() {
-                        p[a] += normal.sample(&mut rng);
-                    }
-                }
-            }
-
-            // T frames with gradients, against the frames after the warm-up.
-            let targets = target_frames(start, warm, len);
-            let mut p = tensor_points(&pos, &self.device);
-            let mut v = tensor_points(&vel, &self.device);
-            let mut sample: Option<Tensor<1>> = None;
-            for (j, &f) in targets.iter().enumerate() {
-                let s =
-                    step(&self.model, &scene, p, v, j).with_context(|| format!("step {k}: {} frame {f}", sd.name()))?;
-                let truth = tensor_points(&rot(&sd.frames[f].pos), &self.device);
-                let l = frame_loss(
-                    s.pos.clone(),
-                    truth,
-                    &s.output.fluid_neighbors,
-                    t.loss_factor,
-                    t.neighbor_scale,
-                    t.gamma,
-                )
-                .mul_scalar(weights[j]);
-                sample = Some(match sample {
-                    Some(a) => a + l,
-                    None => l,
-                });
-                p = s.pos;
-                v = s.vel;
-            }
-            let wsum: f64 = weights.iter().sum();
-            let sample = sample.expect("T ≥ 1").div_scalar(wsum);
-            let value = dmcf_core::device::host_f32(sample.clone().detach())[0];
-            if !value.is_finite() {
-                let pred = host_points(p.detach());
-                let particle = first_non_finite(&pred).map(|i| format!("particle {i}")).unwrap_or("no particle".into());
-                bail!("step {k}: non-finite loss on scene {} (start frame {start}, {particle} non-finite)", sd.name());
-            }
-            total = Some(match total {
-                Some(a) => a + sample,
-                None => sample,
+        let plans = (0..t.batch).map(|_| self.plan_sample(&mut rng, len, wmax)).collect::<Result<Vec<_>>>()?;
+        let workers = t.workers.min(t.batch);
+        let (value, grads, warm_sum) = if workers == 1 {
+            let (loss, warm) = self.part_loss(&self.model, &plans.iter().collect::<Vec<_>>(), k, &weights)?;
+            let value = dmcf_core::device::host_f32(loss.clone().detach())[0] as f64;
+            (value, GradientsParams::from_grads(loss.backward(), &self.model), warm)
+        } else {
+            // Data parallel: element b goes to worker b mod W. Each worker forks the model (new
+            // autodiff leaves, same parameter ids), so its graph is its own and the backward
+            // passes run concurrently; the parameter gradients are then summed by id.
+            let parts: Vec<Vec<&SamplePlan>> =
+                (0..workers).map(|w| plans.iter().skip(w).step_by(workers).collect()).collect();
+            let this: &Trainer = self;
+            let results: Vec<Result<(f64, GradientsParams, usize)>> = std::thread::scope(|scope| {
+                let handles: Vec<_> = parts
+                    .iter()
+                    .map(|part| {
+                        let replica = this.model.clone().fork(&this.device);
+                        let weights = &weights;
+                        scope.spawn(move || -> Result<(f64, GradientsParams, usize)> {
+                            let (loss, warm) = this.part_loss(&replica, part, k, weights)?;
+                            let value = dmcf_core::device::host_f32(loss.clone().detach())[0] as f64;
+                            Ok((value, GradientsParams::from_grads(loss.backward(), &replica), warm))
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("step {k}: a training worker panicked"))))
+                    .collect()
             });
-        }
-        let loss = total.expect("batch ≥ 1").div_scalar(t.batch as f64);
-        let value = dmcf_core::device::host_f32(loss.clone().detach())[0] as f64;
-        let grads = loss.backward();
-        let grads = GradientsParams::from_grads(grads, &self.model);
+            let mut acc = GradientsAccumulator::<Network>::new();
+            let (mut value, mut warm) = (0.0, 0);
+            for r in results {
+                let (v, g, w) = r?;
+                value += v;
+                warm += w;
+                acc.accumulate(&self.model, g);
+            }
+            (value, acc.grads(), warm)
+        };
         self.model = self.optim.step(lr, self.model.clone(), grads);
         self.step += 1;
         Ok(StepLog {

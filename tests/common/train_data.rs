@@ -33,3 +33,16 @@ pub fn config(dir: &Path, out: &str, overrides: &[&str]) -> TrainConfig {
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     TrainConfig::from_file(&path, &overrides).unwrap()
 }
+
+/// The log without wall-clock times.
+pub fn log(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("seconds");
+            v
+        })
+        .collect()
+}
