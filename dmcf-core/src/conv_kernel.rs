@@ -69,6 +69,43 @@ pub trait Real:
         rsc: isize,
         csc: isize,
     );
+    /// Runs `f` on this thread's pool of scratch buffers of this type (see [`take_scratch`]).
+    fn scratch_pool<R>(f: impl FnOnce(&mut Vec<Vec<Self>>) -> R) -> R;
+}
+
+thread_local! {
+    static SCRATCH_F32: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
+    static SCRATCH_F64: std::cell::RefCell<Vec<Vec<f64>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Largest scratch buffer kept for reuse, bytes (a chunked million-particle scene's products
+/// are larger and are freed, so they do not raise its peak memory).
+const SCRATCH_KEEP_BYTES: usize = 64 << 20;
+
+/// An empty buffer from this thread's pool (with the capacity of an earlier call's). The im2col
+/// blocks and transposed products of a layer are 10–100 MB; allocated fresh they come as zero
+/// pages the kernel faults in and clears on first touch, 12 % of a 10k network step.
+fn take_scratch<T: Real>() -> Vec<T> {
+    T::scratch_pool(|p| p.pop()).unwrap_or_default()
+}
+
+/// Returns a buffer from [`take_scratch`] to this thread's pool (at most 4 are kept).
+fn give_scratch<T: Real>(mut v: Vec<T>) {
+    if v.capacity() * std::mem::size_of::<T>() <= SCRATCH_KEEP_BYTES {
+        v.clear();
+        T::scratch_pool(|p| {
+            if p.len() < 4 {
+                p.push(v)
+            }
+        });
+    }
+}
+
+/// A zeroed scratch buffer of `len` values.
+fn zeroed_scratch<T: Real>(len: usize) -> Vec<T> {
+    let mut v = take_scratch();
+    v.resize(len, T::default());
+    v
 }
 
 impl Real for f32 {
@@ -93,6 +130,9 @@ impl Real for f32 {
     ) {
         matrixmultiply::sgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
     }
+    fn scratch_pool<R>(f: impl FnOnce(&mut Vec<Vec<Self>>) -> R) -> R {
+        SCRATCH_F32.with(|p| f(&mut p.borrow_mut()))
+    }
 }
 
 impl Real for f64 {
@@ -116,6 +156,9 @@ impl Real for f64 {
         csc: isize,
     ) {
         matrixmultiply::dgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
+    }
+    fn scratch_pool<R>(f: impl FnOnce(&mut Vec<Vec<Self>>) -> R) -> R {
+        SCRATCH_F64.with(|p| f(&mut p.borrow_mut()))
     }
 }
 
@@ -469,7 +512,7 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
         TapLayout::Im2col => {
             let kc = kv * cin;
             let rows = block_rows(kc, n);
-            let mut a = Vec::new();
+            let mut a = take_scratch();
             stencil.for_each_part(|part| {
                 let (off, np) = (part.query_offset, part.num_queries);
                 for start in (0..np).step_by(rows) {
@@ -479,11 +522,12 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
                     matmul(Mat::new(&a, r, kc), Mat::new(w, kc, cout), rows_out, false);
                 }
             });
+            give_scratch(a);
         }
         TapLayout::Transposed => {
             let kco = kv * cout;
             let wt = to_transposed_kernel(w, kv, cin, cout);
-            let mut h = vec![T::default(); m * kco];
+            let mut h = zeroed_scratch(m * kco);
             matmul(Mat::new(f, m, cin), Mat::new(&wt, cin, kco), &mut h, false);
             let avx2 = simd::has_avx2();
             stencil.for_each_part(|part| {
@@ -494,6 +538,7 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
                     .with_min_len(64)
                     .for_each(|(i, o)| run_row!(avx2, gather_row, gather_row_avx2(part, &h, cout, kind, i, o)));
             });
+            give_scratch(h);
         }
     }
     out
@@ -516,7 +561,7 @@ pub fn grad_features<T: Real>(stencil: &Stencil, w: &[T], g: &[T], cin: usize, c
             let parts = rayon::current_num_threads().clamp(1, n);
             // One accumulator per part; part 0 is the result.
             let mut acc: Vec<Vec<T>> = (0..parts).map(|_| vec![T::default(); m * cin]).collect();
-            let mut da = Vec::new();
+            let mut da = take_scratch();
             for start in (0..n).step_by(rows) {
                 let r = rows.min(n - start);
                 da.clear();
@@ -541,6 +586,7 @@ pub fn grad_features<T: Real>(stencil: &Stencil, w: &[T], g: &[T], cin: usize, c
                 }
             });
             df = std::mem::take(first);
+            give_scratch(da);
         }
         TapLayout::Transposed => {
             let dh = grad_h(stencil, g, cout, kind);
@@ -548,6 +594,7 @@ pub fn grad_features<T: Real>(stencil: &Stencil, w: &[T], g: &[T], cin: usize, c
             let wt = to_transposed_kernel(w, kv, cin, cout);
             // ∂f = ∂H · W'ᵀ: [M, K·Cout] · [K·Cout, Cin].
             matmul(Mat::new(&dh, m, kco), Mat::new(&wt, cin, kco).t(), &mut df, false);
+            give_scratch(dh);
         }
     }
     df
@@ -567,13 +614,14 @@ pub fn grad_kernel<T: Real>(stencil: &Stencil, f: &[T], g: &[T], cin: usize, cou
         TapLayout::Im2col => {
             let kc = kv * cin;
             let rows = block_rows(kc, n);
-            let mut a = Vec::new();
+            let mut a = take_scratch();
             for start in (0..n).step_by(rows) {
                 let r = rows.min(n - start);
                 fill_im2col(stencil, f, cin, kind, start, r, &mut a);
                 // ∂W += Aᵀ g: [K·Cin, r] · [r, Cout].
                 matmul(Mat::new(&a, r, kc).t(), Mat::new(&g[start * cout..], r, cout), &mut dw, true);
             }
+            give_scratch(a);
         }
         TapLayout::Transposed => {
             let dh = grad_h(stencil, g, cout, kind);
@@ -581,6 +629,7 @@ pub fn grad_kernel<T: Real>(stencil: &Stencil, f: &[T], g: &[T], cin: usize, cou
             let mut dwt = vec![T::default(); cin * kco];
             // ∂W' = fᵀ ∂H: [Cin, M] · [M, K·Cout].
             matmul(Mat::new(f, m, cin).t(), Mat::new(&dh, m, kco), &mut dwt, false);
+            give_scratch(dh);
             dw = from_transposed_kernel(&dwt, kv, cin, cout);
         }
     }
@@ -592,7 +641,7 @@ fn grad_h<T: Real>(stencil: &Stencil, g: &[T], cout: usize, kind: ConvKind) -> V
     let (m, kv) = (stencil.num_sources, stencil.kernel_volume);
     let kco = kv * cout;
     stencil.reverse();
-    let mut dh = vec![T::default(); m * kco];
+    let mut dh = zeroed_scratch(m * kco);
     let avx2 = simd::has_avx2();
     dh.par_chunks_mut(kco)
         .enumerate()
