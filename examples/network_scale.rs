@@ -80,8 +80,18 @@ fn main() -> anyhow::Result<()> {
     let (pos, vel) = (f32s(&init.pos), f32s(&init.vel));
     let setup = t0.elapsed().as_secs_f64();
 
-    let mut lists = 0;
-    let times = rollout(&net, &scene, &pos, &vel, args.steps, &dev, |_, _, _, _| lists += 1)?;
+    // Stability of the rollout (the model was trained on scenes of ~10³ particles): the fastest
+    // particle over all steps, and at the end the particles out of the box and the max-density
+    // deviation from the first frame.
+    let mut max_speed = 0.0f32;
+    let mut last = pos.clone();
+    let times = rollout(&net, &scene, &pos, &vel, args.steps, &dev, |_, p, v, _| {
+        max_speed = v.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(max_speed, f32::max);
+        last = p.to_vec();
+    })?;
+    let walls = dmcf_data::stability::Walls::new(&scene.boundary, &scene.normals).include(&pos);
+    let escaped = walls.escaped(&last, 0.05, [0.0, 1.0, 0.0]);
+    let density_dev = dmcf_data::metrics::max_density_deviation(&last, &pos, &scene.boundary, cfg.radii[0]);
     let mut totals: Vec<f64> = times.iter().map(|t| t.total).collect();
     totals.sort_by(f64::total_cmp);
     let med = |f: &dyn Fn(&dmcf_core::simulator::StepTimes) -> f64| {
@@ -101,6 +111,7 @@ fn main() -> anyhow::Result<()> {
                 "threads": rayon::current_num_threads(), "setup_s": setup,
                 "step_s": step, "search_s": search, "stencils_s": stencils, "network_s": network,
                 "integrate_s": integrate, "peak_rss_gib": rss, "chunk": args.chunk, "kd_tree": args.kd_tree,
+                "max_speed": max_speed, "escaped": escaped, "max_density_deviation": density_dev,
             })
         );
     } else {
@@ -111,6 +122,10 @@ fn main() -> anyhow::Result<()> {
             rayon::current_num_threads(),
             args.chunk,
             if args.kd_tree { "k-d tree" } else { "cell grid where it pays" },
+            args.steps
+        );
+        println!(
+            "after {} steps: fastest particle {max_speed:.3} m/s, {escaped} out of the box, max-density deviation from frame 0 {density_dev:.3}",
             args.steps
         );
     }
