@@ -46,14 +46,7 @@ impl CellGrid {
         }
         let cell = radius / SUBDIVISION;
         let inv_cell = 1.0 / cell;
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in data {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
+        let (lo, hi) = crate::neighbors::bbox(data);
         let mut dims = [1usize; 3];
         let mut cells = 1usize;
         for a in 0..3 {

@@ -309,27 +309,12 @@ impl NeighborSearch {
                 (counts, indices, rel, dist2)
             })
             .collect();
-        let total: usize = blocks.iter().map(|b| b.1.len()).sum();
-        let mut offsets = Vec::with_capacity(queries.len() + 1);
-        offsets.push(0);
-        for (counts, ..) in &blocks {
-            for &c in counts {
-                offsets.push(offsets.last().unwrap() + c);
-            }
-        }
+        let offsets = offsets_of(blocks.iter().flat_map(|b| b.0.iter().copied()), queries.len());
+        let total = *offsets.last().unwrap();
         // Copy the blocks into their places in parallel: the lists of a large scene are GBs,
         // and first-touching fresh pages sequentially was a fifth of a network step.
         let (mut indices, mut rel, mut dist2) = (vec![0u32; total], vec![[0.0f32; 3]; total], vec![0.0f32; total]);
-        let mut parts = Vec::with_capacity(blocks.len());
-        let (mut ri, mut rr, mut rd) = (&mut indices[..], &mut rel[..], &mut dist2[..]);
-        for (_, idx, ..) in &blocks {
-            let k = idx.len();
-            let (a, rest_i) = std::mem::take(&mut ri).split_at_mut(k);
-            let (b, rest_r) = std::mem::take(&mut rr).split_at_mut(k);
-            let (c, rest_d) = std::mem::take(&mut rd).split_at_mut(k);
-            (ri, rr, rd) = (rest_i, rest_r, rest_d);
-            parts.push((a, b, c));
-        }
+        let parts = split_runs(&mut indices, &mut rel, &mut dist2, blocks.iter().map(|b| b.1.len()));
         parts.into_par_iter().zip(blocks.par_iter()).for_each(|((a, b, c), (_, idx, r, d2))| {
             a.copy_from_slice(idx);
             b.copy_from_slice(r);
@@ -347,26 +332,13 @@ impl NeighborSearch {
 fn search_grid(grid: &CellGrid, data: &[Point], queries: &[Point], radius: f32, ignore: bool) -> NeighborList {
     let r2 = radius * radius;
     let counts: Vec<usize> = queries.par_iter().map(|x| grid.count(x, r2, ignore)).collect();
-    let mut offsets = Vec::with_capacity(queries.len() + 1);
-    offsets.push(0);
-    for &c in &counts {
-        offsets.push(offsets.last().unwrap() + c);
-    }
+    let offsets = offsets_of(counts, queries.len());
     let total = *offsets.last().unwrap();
     let (mut indices, mut rel, mut dist2) = (vec![0u32; total], vec![[0.0f32; 3]; total], vec![0.0f32; total]);
     const BLOCK: usize = 256;
-    let mut parts = Vec::with_capacity(queries.len().div_ceil(BLOCK));
-    let (mut ri, mut rr, mut rd) = (&mut indices[..], &mut rel[..], &mut dist2[..]);
-    for q0 in (0..queries.len()).step_by(BLOCK) {
-        let q1 = (q0 + BLOCK).min(queries.len());
-        let k = offsets[q1] - offsets[q0];
-        let (a, rest_i) = std::mem::take(&mut ri).split_at_mut(k);
-        let (b, rest_r) = std::mem::take(&mut rr).split_at_mut(k);
-        let (c, rest_d) = std::mem::take(&mut rd).split_at_mut(k);
-        (ri, rr, rd) = (rest_i, rest_r, rest_d);
-        parts.push((q0..q1, a, b, c));
-    }
-    parts.into_par_iter().for_each(|(range, idx, rel, d2)| {
+    let ranges: Vec<_> = (0..queries.len()).step_by(BLOCK).map(|q0| q0..(q0 + BLOCK).min(queries.len())).collect();
+    let runs = split_runs(&mut indices, &mut rel, &mut dist2, ranges.iter().map(|q| offsets[q.end] - offsets[q.start]));
+    ranges.into_par_iter().zip(runs).for_each(|(range, (idx, rel, d2))| {
         let base = offsets[range.start];
         for i in range {
             let x = &queries[i];
@@ -384,6 +356,50 @@ fn search_grid(grid: &CellGrid, data: &[Point], queries: &[Point], radius: f32, 
         }
     });
     NeighborList { radius, ignore_query_point: ignore, num_data: data.len(), offsets, indices, rel, dist2 }
+}
+
+/// CSR offsets `[n + 1]` of consecutive runs of `counts` edges (`n` runs).
+fn offsets_of(counts: impl IntoIterator<Item = usize>, n: usize) -> Vec<usize> {
+    let mut offsets = Vec::with_capacity(n + 1);
+    offsets.push(0);
+    for c in counts {
+        offsets.push(offsets.last().unwrap() + c);
+    }
+    offsets
+}
+
+/// One run of a list's edge arrays: indices, relative positions, squared distances.
+type EdgeRun<'a> = (&'a mut [u32], &'a mut [Point], &'a mut [f32]);
+
+/// The edge arrays split into consecutive disjoint runs of `lens` edges (to fill in parallel).
+fn split_runs<'a>(
+    indices: &'a mut [u32],
+    rel: &'a mut [Point],
+    dist2: &'a mut [f32],
+    lens: impl Iterator<Item = usize>,
+) -> Vec<EdgeRun<'a>> {
+    let (mut ri, mut rr, mut rd) = (indices, rel, dist2);
+    lens.map(|k| {
+        let (a, rest_i) = std::mem::take(&mut ri).split_at_mut(k);
+        let (b, rest_r) = std::mem::take(&mut rr).split_at_mut(k);
+        let (c, rest_d) = std::mem::take(&mut rd).split_at_mut(k);
+        (ri, rr, rd) = (rest_i, rest_r, rest_d);
+        (a, b, c)
+    })
+    .collect()
+}
+
+/// Componentwise bounding box `(min, max)` of `points` (`(+∞, −∞)` when empty).
+pub fn bbox(points: &[Point]) -> (Point, Point) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    (lo, hi)
 }
 
 /// O(N·M) reference search with the same inclusion test; for tests and tiny sets.

@@ -273,14 +273,7 @@ impl HierNet {
 /// Indices of `boundary` points inside the bbox of `fluid` ± `margin` on every axis (DMCF's
 /// filter: `min(x*) − margin ≤ b ≤ max(x*) + margin`).
 pub fn keep_near(fluid: &[[f32; 3]], boundary: &[[f32; 3]], margin: f32) -> Vec<usize> {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in fluid {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
+    let (lo, hi) = crate::neighbors::bbox(fluid);
     let lo = lo.map(|v| v - margin);
     let hi = hi.map(|v| v + margin);
     (0..boundary.len()).filter(|&i| (0..3).all(|a| boundary[i][a] >= lo[a] && boundary[i][a] <= hi[a])).collect()
