@@ -105,3 +105,25 @@ fn train_config_errors_name_the_key_and_file() {
     assert!(!ok);
     assert!(err.contains("model.radii") && err.contains("quickstart.toml"), "{err}");
 }
+
+/// Output into a pipe that the reader closed (`dmcf inspect DIR | head -1`) ends the command
+/// quietly, as for any Unix tool, instead of a "failed printing to stdout" panic.
+#[cfg(unix)]
+#[test]
+fn a_closed_output_pipe_is_not_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dmcf"))
+        .args(["inspect", "tests/fixtures"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before the child writes: every write then hits a broken pipe.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(out.status.success() || out.status.signal() == Some(libc::SIGPIPE), "{:?}: {err}", out.status);
+}
