@@ -241,6 +241,20 @@ impl Trainer {
         Ok((total.expect("a part has a sample").div_scalar(self.cfg.train.batch as f64), warm_sum))
     }
 
+    /// [`Self::part_loss`] through `model` and back: the part's loss value, the gradients of
+    /// `model`'s parameters, and the warm-up steps taken.
+    fn part_gradients(
+        &self,
+        model: &Network,
+        plans: &[&SamplePlan],
+        k: usize,
+        weights: &[f64],
+    ) -> Result<(f64, GradientsParams, usize)> {
+        let (loss, warm) = self.part_loss(model, plans, k, weights)?;
+        let value = dmcf_core::device::host_f32(loss.clone().detach())[0] as f64;
+        Ok((value, GradientsParams::from_grads(loss.backward(), model), warm))
+    }
+
     /// One optimiser step.
     pub fn train_step(&mut self) -> Result<StepLog> {
         let t0 = Instant::now();
@@ -253,9 +267,7 @@ impl Trainer {
         let plans = (0..t.batch).map(|_| self.plan_sample(&mut rng, len, wmax)).collect::<Result<Vec<_>>>()?;
         let workers = t.workers.min(t.batch);
         let (value, grads, warm_sum) = if workers == 1 {
-            let (loss, warm) = self.part_loss(&self.model, &plans.iter().collect::<Vec<_>>(), k, &weights)?;
-            let value = dmcf_core::device::host_f32(loss.clone().detach())[0] as f64;
-            (value, GradientsParams::from_grads(loss.backward(), &self.model), warm)
+            self.part_gradients(&self.model, &plans.iter().collect::<Vec<_>>(), k, &weights)?
         } else {
             // Data parallel: element b goes to worker b mod W. Each worker forks the model (new
             // autodiff leaves, same parameter ids), so its graph is its own and the backward
@@ -269,11 +281,7 @@ impl Trainer {
                     .map(|part| {
                         let replica = this.model.clone().fork(&this.device);
                         let weights = &weights;
-                        scope.spawn(move || -> Result<(f64, GradientsParams, usize)> {
-                            let (loss, warm) = this.part_loss(&replica, part, k, weights)?;
-                            let value = dmcf_core::device::host_f32(loss.clone().detach())[0] as f64;
-                            Ok((value, GradientsParams::from_grads(loss.backward(), &replica), warm))
-                        })
+                        scope.spawn(move || this.part_gradients(&replica, part, k, weights))
                     })
                     .collect();
                 handles
