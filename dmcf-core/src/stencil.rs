@@ -464,6 +464,13 @@ impl IndexMode {
     }
 }
 
+/// Elements of the largest intermediate the generic path builds in one piece: the gathered
+/// `[T, C]` values with their `[T, C]` `i64` index tensor, and an im2col block `[n·K, C]`.
+/// GPU drivers cap a single buffer (Mesa's lavapipe at 128 MiB; wgpu's default storage binding
+/// limit is the same), so [`conv_taps`] runs over chunks of queries that stay below this
+/// (every buffer ≤ 32 MiB). A query whose own taps exceed it is a chunk by itself.
+pub const GENERIC_CHUNK_ELEMENTS: usize = 1 << 23;
+
 /// The taps as tensors, for the generic (tensor-op) paths.
 #[derive(Debug)]
 struct TapTensors {
@@ -475,6 +482,35 @@ struct TapTensors {
     cell: Tensor<1, Int>,
     /// `[T, 1]` tap weight.
     weight: Tensor<2>,
+    /// `[N + 1]` first tap of each query (taps are sorted by query).
+    offsets: Vec<usize>,
+}
+
+/// Queries `q0..q1` and their taps `t0..t1`: one piece of a chunked generic convolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct QueryChunk {
+    q0: usize,
+    q1: usize,
+    t0: usize,
+    t1: usize,
+}
+
+/// Splits the queries into consecutive chunks of at most `max_elements` per chunk, counting
+/// `per_tap` elements for each tap and `per_query` for each query (`offsets`: `[N + 1]`
+/// first tap of each query). A query over the limit by itself is one chunk.
+fn query_chunks(offsets: &[usize], per_tap: usize, per_query: usize, max_elements: usize) -> Vec<QueryChunk> {
+    let n = offsets.len() - 1;
+    let mut chunks = Vec::new();
+    let mut q0 = 0;
+    while q0 < n {
+        let mut q1 = q0 + 1;
+        while q1 < n && (offsets[q1 + 1] - offsets[q0]) * per_tap + (q1 + 1 - q0) * per_query <= max_elements {
+            q1 += 1;
+        }
+        chunks.push(QueryChunk { q0, q1, t0: offsets[q0], t1: offsets[q1] });
+        q0 = q1;
+    }
+    chunks
 }
 
 /// A [`Stencil`] made ready for one device and float dtype. What a layer needs is built on first
@@ -494,6 +530,8 @@ pub struct DeviceStencil {
     cell_sums: OnceCell<Tensor<2>>,
     dtype: DType,
     device: Device,
+    /// Element bound of one piece of the generic path ([`GENERIC_CHUNK_ELEMENTS`]).
+    chunk_elements: usize,
 }
 
 fn int_tensor(v: &[u32], device: &Device) -> Tensor<1, Int> {
@@ -521,7 +559,15 @@ impl DeviceStencil {
             dtype,
             device: device.clone(),
             host: stencil,
+            chunk_elements: GENERIC_CHUNK_ELEMENTS,
         }
+    }
+
+    /// Overrides the element bound of one piece of the generic path (tests use small bounds
+    /// to check that the chunked result equals the whole one).
+    pub fn with_chunk_elements(mut self, elements: usize) -> Self {
+        self.chunk_elements = elements.max(1);
+        self
     }
 
     /// Overrides the index mode (to compare the paths on one backend).
@@ -593,41 +639,54 @@ impl DeviceStencil {
     fn tensors(&self) -> &TapTensors {
         self.tensors.get_or_init(|| {
             let taps = self.host.tap_list();
+            let mut offsets = vec![0usize; self.num_queries + 1];
+            for &q in &taps.query {
+                offsets[q as usize + 1] += 1;
+            }
+            for i in 0..self.num_queries {
+                offsets[i + 1] += offsets[i];
+            }
             TapTensors {
                 query: int_tensor(&taps.query, &self.device),
                 source: int_tensor(&taps.source, &self.device),
                 cell: int_tensor(&taps.cell, &self.device),
                 weight: float_tensor(taps.weight.clone(), [taps.weight.len(), 1], &self.device, self.dtype),
+                offsets,
             }
         })
     }
 
-    /// Applies the taps in `layout` to `src` with tensor ops: im2col `[M, C] → [N·K, C]`,
-    /// transposed `[M·K, C] → [N, C]`.
-    fn accumulate(&self, src: Tensor<2>, layout: TapLayout) -> Tensor<2> {
+    /// The query chunks of a generic convolution whose taps move `channels` channels, with
+    /// `per_query` further elements per query (an im2col block's `K·C`).
+    fn chunks(&self, channels: usize, per_query: usize) -> Vec<QueryChunk> {
+        query_chunks(&self.tensors().offsets, 2 * channels, per_query, self.chunk_elements)
+    }
+
+    /// Applies the taps of the queries in `c` in `layout` to `src` with tensor ops: im2col
+    /// `[M, C] → [n·K, C]`, transposed `[M·K, C] → [n, C]` (n = the chunk's queries).
+    fn accumulate(&self, src: Tensor<2>, layout: TapLayout, c: QueryChunk) -> Tensor<2> {
         let t = self.tensors();
         let k = self.kernel_volume as i64;
+        let taps = c.t0..c.t1;
+        let source = t.source.clone().slice([taps.clone()]);
+        let query = t.query.clone().slice([taps.clone()]).sub_scalar(c.q0 as i64);
+        let cell = t.cell.clone().slice([taps.clone()]);
+        let weight = t.weight.clone().slice([taps]);
         let (src_idx, dst_idx, rows) = match layout {
-            TapLayout::Im2col => (
-                t.source.clone(),
-                t.query.clone().mul_scalar(k) + t.cell.clone(),
-                self.num_queries * self.kernel_volume,
-            ),
-            TapLayout::Transposed => {
-                (t.source.clone().mul_scalar(k) + t.cell.clone(), t.query.clone(), self.num_queries)
-            }
+            TapLayout::Im2col => (source, query.mul_scalar(k) + cell, (c.q1 - c.q0) * self.kernel_volume),
+            TapLayout::Transposed => (source.mul_scalar(k) + cell, query, c.q1 - c.q0),
         };
         let channels = src.dims()[1];
         let zeros = Tensor::<2>::zeros([rows, channels], (&src.device(), src.dtype()));
         match self.index_mode {
             IndexMode::GatherScatter => {
-                let n = t.weight.dims()[0];
+                let n = c.t1 - c.t0;
                 let expand = |idx: Tensor<1, Int>| idx.reshape([n, 1]).repeat_dim(1, channels);
-                let vals = src.gather(0, expand(src_idx)) * t.weight.clone();
+                let vals = src.gather(0, expand(src_idx)) * weight;
                 zeros.scatter(0, expand(dst_idx), vals, IndexingUpdateOp::Add)
             }
             _ => {
-                let vals = src.select(0, src_idx) * t.weight.clone();
+                let vals = src.select(0, src_idx) * weight;
                 zeros.select_assign(0, dst_idx, vals, IndexingUpdateOp::Add)
             }
         }
@@ -677,15 +736,30 @@ pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil
     if stencil.index_mode == IndexMode::Fused {
         return crate::fused::conv(features, kernel, stencil.host().clone(), ConvKind::Plain);
     }
-    if layout_for(cin, cout) == TapLayout::Im2col {
-        // im2col: A[i·K + k, :] += w · f[j, :], then one GEMM.
-        let a = stencil.accumulate(features, TapLayout::Im2col);
-        a.reshape([n, kv * cin]).matmul(kernel.reshape([kv * cin, cout]))
+    // The transposed layout's H covers every data point at once; where it would be larger
+    // than a chunk, im2col (chunked over queries) keeps every buffer bounded.
+    let transposed = layout_for(cin, cout) == TapLayout::Transposed && m * kv * cout <= stencil.chunk_elements;
+    let pieces: Vec<Tensor<2>> = if !transposed {
+        // im2col: A[i·K + k, :] += w · f[j, :], then one GEMM per chunk of queries.
+        let w = kernel.reshape([kv * cin, cout]);
+        stencil
+            .chunks(cin, kv * cin)
+            .into_iter()
+            .map(|c| {
+                let a = stencil.accumulate(features.clone(), TapLayout::Im2col, c);
+                a.reshape([c.q1 - c.q0, kv * cin]).matmul(w.clone())
+            })
+            .collect()
     } else {
         // transposed: H[j·K + k, :] = W[k]ᵀ f_j, then out[i, :] += w · H[j·K + k, :]
         let w_t = kernel.swap_dims(0, 1).reshape([cin, kv * cout]);
         let h = features.matmul(w_t).reshape([m * kv, cout]);
-        stencil.accumulate(h, TapLayout::Transposed)
+        stencil.chunks(cout, 0).into_iter().map(|c| stencil.accumulate(h.clone(), TapLayout::Transposed, c)).collect()
+    };
+    if pieces.len() == 1 {
+        pieces.into_iter().next().expect("one piece")
+    } else {
+        Tensor::cat(pieces, 0)
     }
 }
 
@@ -742,5 +816,86 @@ mod tests {
         let (a, b) = (direct.cell_sums(), mirrored.cell_sums());
         let err = a.iter().zip(&b).fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
         assert!(err < 1e-5, "{err}");
+    }
+
+    #[test]
+    fn query_chunks_cover_every_query_once_within_the_bound() {
+        // Taps per query: 3, 0, 5, 1, 9, 2.
+        let offsets = [0, 3, 3, 8, 9, 18, 20];
+        for (per_tap, per_query, max) in [(1, 0, 6), (2, 1, 11), (1, 0, 1000), (1, 4, 4)] {
+            let chunks = query_chunks(&offsets, per_tap, per_query, max);
+            assert_eq!(chunks.first().unwrap().q0, 0);
+            assert_eq!(chunks.last().unwrap().q1, 6);
+            for w in chunks.windows(2) {
+                assert_eq!(w[0].q1, w[1].q0);
+            }
+            for c in &chunks {
+                assert!(c.q1 > c.q0);
+                assert_eq!((c.t0, c.t1), (offsets[c.q0], offsets[c.q1]));
+                let size = (c.t1 - c.t0) * per_tap + (c.q1 - c.q0) * per_query;
+                assert!(size <= max || c.q1 == c.q0 + 1, "{c:?}: {size} > {max}");
+            }
+        }
+        assert_eq!(query_chunks(&offsets, 1, 0, 1000).len(), 1);
+        // [3, 0] [5, 1] [9] [2]: the 9-tap query over the bound is a chunk by itself.
+        assert_eq!(query_chunks(&offsets, 1, 0, 6).len(), 4);
+    }
+
+    /// The generic path split into many query chunks (both layouts, and the transposed
+    /// layout's fallback to im2col) gives the whole result: outputs and both gradients to
+    /// 1e-12 in f64, in 1D, 2D and 3D.
+    #[test]
+    fn chunked_generic_path_equals_the_whole() {
+        #[allow(deprecated)]
+        let dev = Device::ndarray().autodiff();
+        let mut r = rng(21);
+        for dims in 1..=3 {
+            let kernel_size = match dims {
+                1 => [1, 8, 1],
+                2 => [1, 8, 8],
+                _ => [4, 4, 4],
+            };
+            let kv: usize = kernel_size.iter().product();
+            let radius = 0.1;
+            let (m, n) = (150, 90);
+            let side = side_for(m, dims, radius, 20.0);
+            let data = uniform(&mut r, m, dims, side);
+            let queries = uniform(&mut r, n, dims, side);
+            let nl = fixed_radius_search(&data, &queries, radius, false).unwrap();
+            let geom = FilterGeometry { kernel_size, extent: 2.0 * radius, ..geometry() };
+            let host = Arc::new(Stencil::new(nl, &geom, Window::Poly6));
+            let taps = host.tap_list().weight.len();
+            for (cin, cout) in [(3, 5), (5, 3)] {
+                let feats = crate::testing::normal_tensor(&mut r, vec![m, cin], &dev, DType::F64);
+                let kernel = crate::testing::normal_tensor(&mut r, vec![kv * cin, cout], &dev, DType::F64);
+                let run = |elements: usize| {
+                    let st = DeviceStencil::new(host.clone(), &dev, DType::F64)
+                        .with_index_mode(IndexMode::GatherScatter)
+                        .with_chunk_elements(elements);
+                    let f = feats.clone().require_grad();
+                    let k = kernel.clone().require_grad();
+                    let out = conv_taps(f.clone(), k.clone().reshape([kv, cin, cout]), &st);
+                    let g = (out.clone() * out.clone()).sum().backward();
+                    let transposed = layout_for(cin, cout) == TapLayout::Transposed && m * kv * cout <= elements;
+                    let pieces = if transposed { st.chunks(cout, 0).len() } else { st.chunks(cin, kv * cin).len() };
+                    let v = |t: Tensor<2>| crate::testing::values(t.inner());
+                    (pieces, [v(out), v(f.grad(&g).unwrap()), v(k.grad(&g).unwrap())])
+                };
+                let (one, whole) = run(usize::MAX);
+                assert_eq!(one, 1);
+                // Small enough for many chunks; in between, the transposed layout keeps its H
+                // (m·K·cout elements) while its taps are chunked.
+                for elements in [64, m * kv * cout, taps] {
+                    let (pieces, got) = run(elements);
+                    assert!(pieces > 1, "dims {dims} {cin}->{cout}: {pieces} piece(s) at {elements}");
+                    for (name, a, b) in
+                        [("output", &got[0], &whole[0]), ("∂f", &got[1], &whole[1]), ("∂W", &got[2], &whole[2])]
+                    {
+                        let e = crate::testing::normwise(a, b);
+                        assert!(e < 1e-12, "dims {dims} {cin}->{cout} at {elements}: {name} differs by {e:e}");
+                    }
+                }
+            }
+        }
     }
 }
