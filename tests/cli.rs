@@ -106,6 +106,33 @@ fn train_config_errors_name_the_key_and_file() {
     assert!(err.contains("model.radii") && err.contains("quickstart.toml"), "{err}");
 }
 
+/// A backend that is not compiled in, or not a backend, is an error naming the key and file.
+#[test]
+fn a_backend_that_is_not_built_is_a_clear_error() {
+    let run = |backend: &str| {
+        let set = format!("train.backend={backend}");
+        let (ok, _, err) = dmcf(&[
+            "rollout",
+            "configs/dlf-pretrained.toml",
+            "--scene",
+            "no-such-scene.msgpack.zst",
+            "--out",
+            "no-such-dir",
+            "--set",
+            &set,
+        ]);
+        assert!(!ok);
+        err
+    };
+    if cfg!(not(feature = "wgpu")) {
+        let err = run("wgpu");
+        assert!(err.contains("train.backend") && err.contains("dlf-pretrained.toml"), "{err}");
+        assert!(err.contains("--features wgpu"), "{err}");
+    }
+    let err = run("cuda");
+    assert!(err.contains("backend") && err.contains("cuda") && err.contains("dlf-pretrained.toml"), "{err}");
+}
+
 /// Output into a pipe that the reader closed (`dmcf inspect DIR | head -1`) ends the command
 /// quietly, as for any Unix tool, instead of a "failed printing to stdout" panic.
 #[cfg(unix)]

@@ -19,7 +19,19 @@ fn max_abs(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
 
 #[test]
 fn dlf_pretrained_reproduces_the_original_rollout() {
-    let dev = device(BackendKind::Ndarray).unwrap();
+    reproduces_the_original_rollout(BackendKind::Ndarray);
+}
+
+/// The same on the wgpu backend (the generic tensor-op path; `--features wgpu`, needs a Vulkan
+/// driver: Mesa's lavapipe will do).
+#[cfg(feature = "wgpu")]
+#[test]
+fn dlf_pretrained_on_wgpu_reproduces_the_original_rollout() {
+    reproduces_the_original_rollout(BackendKind::Wgpu);
+}
+
+fn reproduces_the_original_rollout(backend: BackendKind) {
+    let dev = device(backend).unwrap();
     let cfg = NetworkConfig::preset(Preset::Dlf);
     let net = import_dlf(&fixture("dlf/pretrained_model_weights.safetensors"), &cfg, &dev).unwrap();
     assert_eq!(net.num_params(), 692_902, "the reference count (buffers gravity and offsets excluded)");

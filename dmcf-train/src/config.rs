@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use dmcf_core::device::BackendKind;
 use dmcf_core::network::NetworkConfig;
 use serde::{Deserialize, Serialize};
 
@@ -152,6 +153,10 @@ pub struct TrainSection {
     /// Run directory (relative to the config file): checkpoints, log, metrics.
     #[serde(default = "d_out")]
     pub out: PathBuf,
+    /// Backend that training, evaluation, rollouts, `stress` and `bench` run the network on:
+    /// `ndarray` (CPU, the default) or `wgpu` (a binary built with `--features wgpu`).
+    #[serde(default)]
+    pub backend: BackendKind,
 }
 
 fn d_eframes() -> usize {

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use dmcf_core::device::device;
 use dmcf_core::network::import::{import_dlf, import_dmcf};
 use dmcf_core::simulator::{rollout, StepTimes};
 use dmcf_core::Network;
@@ -16,16 +17,16 @@ use crate::config::{TrainConfig, WeightsFormat};
 use crate::dataset::{read_split, SceneData};
 use crate::picture::{scatter, PRED, TRUTH, WALL};
 
-/// The CPU inference device.
-#[allow(deprecated)]
-pub fn eval_device() -> burn::tensor::Device {
-    burn::tensor::Device::ndarray()
+/// The inference device of `[train] backend` (an error naming the config when that backend
+/// is not compiled in).
+pub fn eval_device(cfg: &TrainConfig) -> Result<burn::tensor::Device> {
+    device(cfg.train.backend).map_err(|e| anyhow::anyhow!("{}: train.backend: {e}", cfg.file.display()))
 }
 
-/// The network of a config: from `checkpoint` if given, else from `[weights]`, else the run's
-/// `best.ckpt`.
+/// The network of a config on its backend (`[train] backend`): from `checkpoint` if given,
+/// else from `[weights]`, else the run's `best.ckpt`.
 pub fn load_network(cfg: &TrainConfig, ckpt: Option<&Path>) -> Result<Network> {
-    let dev = eval_device();
+    let dev = eval_device(cfg)?;
     if let Some(p) = ckpt {
         return checkpoint::load(p)?.model(Network::init(&cfg.model, &dev)).with_context(|| p.display().to_string());
     }
@@ -53,7 +54,7 @@ pub fn predict(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec<Frame
 pub fn predict_timed(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec<Frame>, Vec<StepTimes>)> {
     let f0 = &sd.frames[0];
     let mut frames = vec![f0.clone()];
-    let times = rollout(net, &sd.scene, &f0.pos, &f0.vel, steps, &eval_device(), |k, p, v, _| {
+    let times = rollout(net, &sd.scene, &f0.pos, &f0.vel, steps, &net.device(), |k, p, v, _| {
         frames.push(Frame {
             frame_id: f0.frame_id + k as i64,
             scene_id: f0.scene_id.clone(),

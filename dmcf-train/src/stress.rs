@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use crate::config::TrainConfig;
 use crate::dataset::{split_files, SceneData};
-use crate::eval::{eval_device, load_network};
+use crate::eval::load_network;
 use crate::picture::{scatter, PRED, TRUTH, WALL};
 
 /// Options of `dmcf stress`.
@@ -74,7 +74,7 @@ impl Model<'_> {
     fn rollout(&self, c: &CaseScene, each: &mut dyn FnMut(usize, &[Vec3], &[Vec3])) -> Result<(), String> {
         match self {
             Model::Network(net) => {
-                rollout(net, &c.scene, &c.pos, &c.vel, c.frames, &eval_device(), |k, p, v, _| each(k, p, v))
+                rollout(net, &c.scene, &c.pos, &c.vel, c.frames, &net.device(), |k, p, v, _| each(k, p, v))
                     .map(|_| ())
                     .map_err(|e| e.to_string())
             }

@@ -67,10 +67,10 @@ pub struct Trainer {
     device: Device,
 }
 
-/// The autodiff CPU device.
-#[allow(deprecated)]
-pub fn train_device() -> Device {
-    Device::ndarray().autodiff()
+/// The autodiff device of `[train] backend` (an error naming the config when that backend is
+/// not compiled in).
+pub fn train_device(cfg: &TrainConfig) -> Result<Device> {
+    Ok(crate::eval::eval_device(cfg)?.autodiff())
 }
 
 fn adam() -> ModuleOptimizer {
@@ -80,7 +80,7 @@ fn adam() -> ModuleOptimizer {
 impl Trainer {
     /// A fresh run (or, with `resume`, continuing from `out/last.ckpt`).
     pub fn new(cfg: TrainConfig, resume: bool) -> Result<Self> {
-        let device = train_device();
+        let device = train_device(&cfg)?;
         let data = cfg.data.as_ref().context("the config has no [data] section")?;
         let g = cfg.model.gravity;
         let train = read_split(&data.dataset, "train", g)?;

@@ -76,6 +76,13 @@ impl Network {
         }
     }
 
+    /// The device the parameters live on, without autodiff (a network is on one device;
+    /// rollouts of it run there). NdArray for a network without parameters.
+    #[allow(deprecated)]
+    pub fn device(&self) -> Device {
+        self.devices().into_iter().next().map(|d| d.inner()).unwrap_or_else(Device::ndarray)
+    }
+
     /// Position corrections Δx `[N, 3]` for the fluid at `(x*, v*)`.
     pub fn correction(&self, input: &StepInput, graph: &mut StepGraph) -> Result<StepOutput, NetworkError> {
         graph.reduce_flat_axes = self.skips.flat_axes;
