@@ -27,6 +27,7 @@ use crate::config::TrainConfig;
 use crate::dataset::{read_split, SceneData};
 use crate::loss::frame_loss;
 use crate::schedule::{learning_rate, target_frames, warmup_max, window};
+use dmcf_core::device::BackendKind;
 
 type P3 = [f32; 3];
 
@@ -88,7 +89,13 @@ impl Trainer {
             bail!("{}: the train split is empty", data.dataset.display());
         }
         let valid = read_split(&data.dataset, "valid", g).unwrap_or_default();
-        let mut model = Network::init_seeded(&cfg.model, &device, cfg.train.seed);
+        // Initialised on the CPU whatever the backend: the same seed gives the same weights on
+        // every backend (each device has its own random generator), so runs compare.
+        #[allow(deprecated)]
+        let mut model = Network::init_seeded(&cfg.model, &Device::ndarray().autodiff(), cfg.train.seed);
+        if cfg.train.backend != BackendKind::Ndarray {
+            model = model.fork(&device);
+        }
         let mut optim = adam();
         let mut step = 0;
         let mut best_valid = None;

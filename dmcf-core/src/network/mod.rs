@@ -66,14 +66,20 @@ impl Network {
             Variant::Cconv => (Some(DlfNet::init(config, device)), None),
             Variant::Ascc | Variant::Nosym => (None, Some(HierNet::init(config, device))),
         };
-        Network {
+        let net = Network {
             dlf,
             hier,
             config: config.clone(),
             skips: Skips::default(),
             chunk_rows: None,
             finder: FinderKind::Auto,
-        }
+        };
+        // Burn draws `Linear` parameters lazily, on first use, from whatever the device's
+        // generator holds then (and on the device the module lives on by then). Drawn here,
+        // under the lock, the seed alone fixes the weights, and a network initialised on the
+        // CPU and forked to another backend carries the CPU's weights.
+        let _ = net.clone().into_record();
+        net
     }
 
     /// The device the parameters live on, without autodiff (a network is on one device;
@@ -218,6 +224,27 @@ mod tests {
                     dx.iter().flatten().zip(full.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
                 assert!(err <= 1e-6 * scale, "{preset:?} with {name}: Δx differs by {err} (scale {scale})");
             }
+        }
+    }
+
+    /// The seed alone fixes the weights: draws from the device's generator between
+    /// initialisation and first use (another thread's, say) change nothing, for both network
+    /// families (their denses are Burn `Linear`s, which draw lazily unless made to draw).
+    #[test]
+    fn the_seed_alone_fixes_the_weights() {
+        let d = dev();
+        let (pos, vel) = blob(120, 15);
+        for preset in [Preset::Liquid3d, Preset::Dlf] {
+            let cfg = NetworkConfig::preset(preset);
+            let a = correction(&Network::init_seeded(&cfg, &d, 9), &pos, &vel, &[], &[]).0;
+            let b = Network::init_seeded(&cfg, &d, 9);
+            let _other_draws = Tensor::<1>::random([4096], burn::tensor::Distribution::Default, &d);
+            let b = correction(&b, &pos, &vel, &[], &[]).0;
+            assert!(a.iter().flatten().any(|v| *v != 0.0));
+            assert!(
+                a.iter().flatten().zip(b.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{preset:?}: the same seed gave different weights"
+            );
         }
     }
 
