@@ -11,13 +11,8 @@
 
 mod common;
 
-use common::train_data::{config, dataset, log};
+use common::train_data::{assert_same_steps, config, dataset, log, max_abs_diff, probe};
 use dmcf_train::trainer::Trainer;
-
-/// Relative difference of two numbers, against the larger magnitude.
-fn rel(a: f64, b: f64) -> f64 {
-    (a - b).abs() / a.abs().max(b.abs()).max(1e-30)
-}
 
 /// A CPU run to step 40 is checkpointed; from there the CPU run and a wgpu run resumed from its
 /// checkpoint train 20 more steps each (warm-ups, T = 3, a learning-rate halving at 60, a
@@ -39,19 +34,11 @@ fn training_on_wgpu_follows_the_cpu_run() {
     assert!(!dmcf_core::device::is_ndarray(&gpu.model.device()), "the resumed model lives on wgpu");
     gpu.run(None, false).unwrap();
 
-    compare_logs(&log(&dir.join("cpu/train.jsonl"))[40..], &log(&dir.join("gpu/train.jsonl")), 20);
+    assert_same_steps(&log(&dir.join("cpu/train.jsonl"))[40..], &log(&dir.join("gpu/train.jsonl")), 20, 1e-5);
 
     // The trained models give the same rollout, each on its own backend.
-    let sd = dmcf_train::dataset::SceneData::read(
-        &dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0],
-        [0.0, -10.0, 0.0],
-    )
-    .unwrap();
     use burn::module::Module;
-    let probe =
-        |t: &Trainer| dmcf_train::eval::predict(&t.model.valid(), &sd, 10).unwrap().0.last().unwrap().pos.clone();
-    let (pa, pb) = (probe(&cpu), probe(&gpu));
-    let d = pa.iter().flatten().zip(pb.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    let d = max_abs_diff(&probe(&cpu.model.valid(), dir, 10), &probe(&gpu.model.valid(), dir, 10));
     eprintln!("10-frame rollout of the two trained models: max |Δx| {d:.2e} m");
     assert!(d < 1e-4, "the two trained models' rollouts differ by {d} m");
 }
@@ -68,25 +55,27 @@ fn a_fresh_wgpu_run_starts_from_the_cpu_weights() {
         .unwrap()
         .run(None, false)
         .unwrap();
-    compare_logs(&log(&dir.join("cpu/train.jsonl")), &log(&dir.join("gpu/train.jsonl")), 5);
+    assert_same_steps(&log(&dir.join("cpu/train.jsonl")), &log(&dir.join("gpu/train.jsonl")), 5, 1e-5);
 }
 
-/// The logs agree row by row: schedule exactly, losses and validations to 1e-5 relative
-/// (measured on lavapipe: ≤ 2.3e-7).
-fn compare_logs(a: &[serde_json::Value], b: &[serde_json::Value], rows: usize) {
-    assert_eq!(a.len(), rows);
-    assert_eq!(b.len(), rows);
-    let mut worst = 0.0f64;
-    for (x, y) in a.iter().zip(b) {
-        for key in ["step", "window", "warmup", "lr"] {
-            assert_eq!(x[key], y[key], "{key} at step {}", x["step"]);
-        }
-        let e = rel(x["loss"].as_f64().unwrap(), y["loss"].as_f64().unwrap());
-        eprintln!("step {}: loss cpu {} wgpu {} ({e:.1e})", x["step"], x["loss"], y["loss"]);
-        worst = worst.max(e);
-        if let (Some(vx), Some(vy)) = (x["valid_mean_distance"].as_f64(), y["valid_mean_distance"].as_f64()) {
-            assert!(rel(vx, vy) < 1e-5, "validation at step {}: {vx} vs {vy}", x["step"]);
-        }
-    }
-    assert!(worst < 1e-5, "per-step losses differ by up to {worst:.1e} (relative)");
+/// Data-parallel workers on two devices, the CPU and wgpu (`train.devices`): worker 1's
+/// gradients come back from wgpu before the sum, and the run takes the steps of one worker on
+/// the CPU. (Several GPUs are the same code with `wgpu:0`, `wgpu:1`, …; none was at hand.)
+#[test]
+fn workers_on_the_cpu_and_wgpu_give_the_single_worker_steps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let short = ["train.steps=20", "train.warmup_bounds=[8]", "train.window_bounds=[10]"];
+    let mut one = Trainer::new(config(dir, "one", &short), false).unwrap();
+    one.run(None, false).unwrap();
+    let placed: Vec<&str> =
+        short.iter().copied().chain(["train.workers=2", r#"train.devices=["ndarray", "wgpu"]"#]).collect();
+    let mut two = Trainer::new(config(dir, "two", &placed), false).unwrap();
+    two.run(None, false).unwrap();
+    assert_same_steps(&log(&dir.join("one/train.jsonl")), &log(&dir.join("two/train.jsonl")), 20, 1e-5);
+    use burn::module::Module;
+    let d = max_abs_diff(&probe(&one.model.valid(), dir, 10), &probe(&two.model.valid(), dir, 10));
+    eprintln!("10-frame rollouts of the two models: max |Δx| {d:.2e} m");
+    assert!(d < 1e-4, "the models differ by {d} m");
 }

@@ -39,6 +39,44 @@ pub fn device(kind: BackendKind) -> Result<Device, String> {
     }
 }
 
+/// The device a spec names: `ndarray` (or `cpu`): the CPU; `wgpu`: wgpu's default adapter;
+/// `wgpu:N`: the N-th discrete GPU; `wgpu:integrated:N`, `wgpu:virtual:N`; `wgpu:cpu`: a
+/// software adapter (Mesa's lavapipe). An error names the spec (and the missing feature).
+pub fn device_from_spec(spec: &str) -> Result<Device, String> {
+    let spec = spec.trim();
+    let (backend, rest) = spec.split_once(':').map_or((spec, None), |(b, r)| (b, Some(r)));
+    let kind: BackendKind = backend.parse().map_err(|e| format!("device `{spec}`: {e}"))?;
+    match (kind, rest) {
+        (BackendKind::Ndarray, None) => device(kind),
+        (BackendKind::Ndarray, Some(_)) => Err(format!("device `{spec}`: ndarray takes no index")),
+        (BackendKind::Wgpu, rest) => wgpu_device(spec, rest),
+    }
+}
+
+#[cfg(feature = "wgpu")]
+fn wgpu_device(spec: &str, rest: Option<&str>) -> Result<Device, String> {
+    use burn::tensor::DeviceKind;
+    let index = |s: &str| s.parse::<usize>().map_err(|_| format!("device `{spec}`: `{s}` is not an index"));
+    let kind = match rest.map(|r| r.split_once(':').map_or((r, None), |(a, b)| (a, Some(b)))) {
+        None => DeviceKind::DefaultDevice,
+        Some(("cpu", None)) => DeviceKind::Cpu,
+        Some(("integrated", Some(i))) => DeviceKind::IntegratedGpu(index(i)?),
+        Some(("virtual", Some(i))) => DeviceKind::VirtualGpu(index(i)?),
+        Some((i, None)) => DeviceKind::DiscreteGpu(index(i)?),
+        Some(_) => {
+            return Err(format!(
+                "device `{spec}`: expected wgpu, wgpu:N, wgpu:integrated:N, wgpu:virtual:N or wgpu:cpu"
+            ))
+        }
+    };
+    Ok(Device::wgpu(kind))
+}
+
+#[cfg(not(feature = "wgpu"))]
+fn wgpu_device(spec: &str, _rest: Option<&str>) -> Result<Device, String> {
+    device(BackendKind::Wgpu).map_err(|e| format!("device `{spec}`: {e}"))
+}
+
 /// Whether `device` (with or without autodiff) is the NdArray CPU device.
 #[allow(deprecated)]
 pub fn is_ndarray(device: &Device) -> bool {
@@ -48,4 +86,23 @@ pub fn is_ndarray(device: &Device) -> bool {
 /// Reads a float tensor back to the host as `f32` values (row-major), whatever its dtype.
 pub fn host_f32<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().try_into_vec::<f32>().expect("a float tensor converted to f32 reads back as f32")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn device_specs_parse_or_name_the_problem() {
+        assert!(is_ndarray(&device_from_spec("ndarray").unwrap()));
+        assert!(is_ndarray(&device_from_spec(" cpu ").unwrap()));
+        for (bad, says) in [("cuda", "unknown backend"), ("ndarray:1", "no index"), ("wgpu:x", "wgpu")] {
+            let e = device_from_spec(bad).unwrap_err();
+            assert!(e.contains(bad) && e.contains(says), "{bad}: {e}");
+        }
+        let e = device_from_spec("wgpu:integrated:z");
+        assert!(e.is_err());
+        #[cfg(not(feature = "wgpu"))]
+        assert!(device_from_spec("wgpu:0").unwrap_err().contains("--features wgpu"));
+    }
 }

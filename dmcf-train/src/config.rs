@@ -157,6 +157,13 @@ pub struct TrainSection {
     /// `ndarray` (CPU, the default) or `wgpu` (a binary built with `--features wgpu`).
     #[serde(default)]
     pub backend: BackendKind,
+    /// Devices of the data-parallel workers (worker w on `devices[w mod len]`; specs as
+    /// `dmcf_core::device::device_from_spec`: `ndarray`, `wgpu`, `wgpu:N` for the N-th discrete
+    /// GPU, `wgpu:cpu`, …). Each worker's replica and its part of the batch run there; the
+    /// gradients are moved to `backend`'s device, where the model and optimiser live, and summed.
+    /// Empty (the default): every worker on `backend`.
+    #[serde(default)]
+    pub devices: Vec<String>,
 }
 
 fn d_eframes() -> usize {

@@ -66,6 +66,8 @@ pub struct Trainer {
     train: Vec<SceneData>,
     valid: Vec<SceneData>,
     device: Device,
+    /// Autodiff devices of the data-parallel workers (`[train] devices`); empty: `device`.
+    worker_devices: Vec<Device>,
 }
 
 /// The autodiff device of `[train] backend` (an error naming the config when that backend is
@@ -82,6 +84,16 @@ impl Trainer {
     /// A fresh run (or, with `resume`, continuing from `out/last.ckpt`).
     pub fn new(cfg: TrainConfig, resume: bool) -> Result<Self> {
         let device = train_device(&cfg)?;
+        let worker_devices = cfg
+            .train
+            .devices
+            .iter()
+            .map(|spec| {
+                dmcf_core::device::device_from_spec(spec)
+                    .map(|d| d.autodiff())
+                    .map_err(|e| anyhow::anyhow!("{}: train.devices: {e}", cfg.file.display()))
+            })
+            .collect::<Result<Vec<_>>>()?;
         let data = cfg.data.as_ref().context("the config has no [data] section")?;
         let g = cfg.model.gravity;
         let train = read_split(&data.dataset, "train", g)?;
@@ -118,7 +130,7 @@ impl Trainer {
         if !resume {
             archive_previous_run(&cfg.train.out)?;
         }
-        Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device })
+        Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device, worker_devices })
     }
 
     fn rng(&self, step: usize) -> ChaCha8Rng {
@@ -169,7 +181,9 @@ impl Trainer {
         let mut vel = rot(&sd.frames[start].vel);
         let mut warm = 0;
         let mut last_err = f64::INFINITY;
-        let dev_inner = self.device.clone().inner();
+        // The model's device: the trainer's, or a data-parallel worker's.
+        let dev_inner = model.device();
+        let dev = dev_inner.clone().autodiff();
         while warm < w {
             let s = step(inference, &scene, tensor_points(&pos, &dev_inner), tensor_points(&vel, &dev_inner), warm)
                 .with_context(|| format!("warm-up of {} at frame {}", sd.name(), start + warm))?;
@@ -198,12 +212,12 @@ impl Trainer {
 
         // T frames with gradients, against the frames after the warm-up.
         let targets = target_frames(start, warm, len);
-        let mut p = tensor_points(&pos, &self.device);
-        let mut v = tensor_points(&vel, &self.device);
+        let mut p = tensor_points(&pos, &dev);
+        let mut v = tensor_points(&vel, &dev);
         let mut sample: Option<Tensor<1>> = None;
         for (j, &f) in targets.iter().enumerate() {
             let s = step(model, &scene, p, v, j).with_context(|| format!("step {k}: {} frame {f}", sd.name()))?;
-            let truth = tensor_points(&rot(&sd.frames[f].pos), &self.device);
+            let truth = tensor_points(&rot(&sd.frames[f].pos), &dev);
             let l =
                 frame_loss(s.pos.clone(), truth, &s.output.fluid_neighbors, t.loss_factor, t.neighbor_scale, t.gamma)
                     .mul_scalar(weights[j]);
@@ -273,22 +287,32 @@ impl Trainer {
         let lr = learning_rate(&t, k);
         let plans = (0..t.batch).map(|_| self.plan_sample(&mut rng, len, wmax)).collect::<Result<Vec<_>>>()?;
         let workers = t.workers.min(t.batch);
-        let (value, grads, warm_sum) = if workers == 1 {
+        let (value, grads, warm_sum) = if workers == 1 && self.worker_devices.is_empty() {
             self.part_gradients(&self.model, &plans.iter().collect::<Vec<_>>(), k, &weights)?
         } else {
             // Data parallel: element b goes to worker b mod W. Each worker forks the model (new
             // autodiff leaves, same parameter ids), so its graph is its own and the backward
-            // passes run concurrently; the parameter gradients are then summed by id.
+            // passes run concurrently; the parameter gradients are then summed by id. With
+            // `[train] devices`, worker w's replica lives on devices[w mod len], and its
+            // gradients come back to the model's device before the sum.
             let parts: Vec<Vec<&SamplePlan>> =
                 (0..workers).map(|w| plans.iter().skip(w).step_by(workers).collect()).collect();
             let this: &Trainer = self;
             let results: Vec<Result<(f64, GradientsParams, usize)>> = std::thread::scope(|scope| {
                 let handles: Vec<_> = parts
                     .iter()
-                    .map(|part| {
-                        let replica = this.model.clone().fork(&this.device);
+                    .enumerate()
+                    .map(|(w, part)| {
+                        let dev = match this.worker_devices.len() {
+                            0 => &this.device,
+                            n => &this.worker_devices[w % n],
+                        };
+                        let replica = this.model.clone().fork(dev);
                         let weights = &weights;
-                        scope.spawn(move || this.part_gradients(&replica, part, k, weights))
+                        scope.spawn(move || {
+                            let (v, g, warm) = this.part_gradients(&replica, part, k, weights)?;
+                            Ok((v, g.to_device(&this.device, &this.model), warm))
+                        })
                     })
                     .collect();
                 handles

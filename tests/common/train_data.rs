@@ -46,3 +46,38 @@ pub fn log(path: &Path) -> Vec<serde_json::Value> {
         })
         .collect()
 }
+
+/// The two logs agree row by row: the schedule (step, lr, window, warm-up) exactly, the losses and
+/// validations to `rel_tol` relative.
+pub fn assert_same_steps(a: &[serde_json::Value], b: &[serde_json::Value], rows: usize, rel_tol: f64) {
+    let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(y.abs()).max(1e-30);
+    assert_eq!(a.len(), rows);
+    assert_eq!(b.len(), rows);
+    let mut worst = 0.0f64;
+    for (x, y) in a.iter().zip(b) {
+        for key in ["step", "window", "warmup", "lr"] {
+            assert_eq!(x[key], y[key], "{key} at step {}", x["step"]);
+        }
+        worst = worst.max(rel(x["loss"].as_f64().unwrap(), y["loss"].as_f64().unwrap()));
+        if let (Some(vx), Some(vy)) = (x["valid_mean_distance"].as_f64(), y["valid_mean_distance"].as_f64()) {
+            assert!(rel(vx, vy) <= rel_tol, "validation at step {}: {vx} vs {vy}", x["step"]);
+        }
+    }
+    eprintln!("{rows} steps: losses within {worst:.1e} (relative)");
+    assert!(worst <= rel_tol, "per-step losses differ by up to {worst:.1e} (relative)");
+}
+
+/// The last positions of a `frames`-frame rollout of the first test scene of `dir/ds`.
+pub fn probe(net: &dmcf_core::Network, dir: &Path, frames: usize) -> Vec<[f32; 3]> {
+    let sd = dmcf_train::dataset::SceneData::read(
+        &dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0],
+        [0.0, -10.0, 0.0],
+    )
+    .unwrap();
+    dmcf_train::eval::predict(net, &sd, frames).unwrap().0.last().unwrap().pos.clone()
+}
+
+/// max |a − b| over all coordinates.
+pub fn max_abs_diff(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
+    a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
