@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! cargo run --release --example network_scale -- --particles 100000 [--steps 3] [--threads 1] [--chunk ROWS] [--kd-tree] [--json]
+//! cargo run --release --features wgpu --example network_scale -- --backend wgpu --particles 100000
 //! ```
 //!
 //! The block (lattice spacing 0.05 m, the model's particle radius 0.025 m) rests on the floor
@@ -43,6 +44,9 @@ struct Args {
     /// Neighbour searches through the k-d tree only (the cell grid's baseline).
     #[arg(long)]
     kd_tree: bool,
+    /// Backend: ndarray (CPU, the fused kernel) or wgpu (the generic path; `--features wgpu`).
+    #[arg(long, default_value = "ndarray")]
+    backend: BackendKind,
 }
 
 /// Peak resident set size of this process, bytes (Linux `VmHWM`; 0 elsewhere).
@@ -64,7 +68,12 @@ fn main() -> anyhow::Result<()> {
     if args.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global()?;
     }
-    let dev = device(BackendKind::Ndarray).map_err(anyhow::Error::msg)?;
+    if args.chunk > 0 && args.backend != BackendKind::Ndarray {
+        // A chunked stencil searches its edges inside the fused kernel; the generic path needs
+        // the whole tap list (it chunks its own buffers instead).
+        anyhow::bail!("--chunk runs on the ndarray backend only");
+    }
+    let dev = device(args.backend).map_err(anyhow::Error::msg)?;
     let cfg = NetworkConfig::preset(Preset::Liquid3d);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
     let mut net = import_dmcf(&root.join("dmcf/liquid3d_weights.safetensors"), &cfg, &dev)?;
@@ -111,6 +120,7 @@ fn main() -> anyhow::Result<()> {
                 "threads": rayon::current_num_threads(), "setup_s": setup,
                 "step_s": step, "search_s": search, "stencils_s": stencils, "network_s": network,
                 "integrate_s": integrate, "peak_rss_gib": rss, "chunk": args.chunk, "kd_tree": args.kd_tree,
+                "backend": format!("{:?}", args.backend).to_lowercase(),
                 "max_speed": max_speed, "escaped": escaped, "max_density_deviation": density_dev,
             })
         );

@@ -100,7 +100,9 @@ fn main() {
     let (mut taps_ms, mut prep_ms) = (vec![], vec![]);
     let mut edges = 0;
     let mut taps = 0;
-    for _ in 0..args.reps {
+    // One untimed repetition first: GPU backends compile (and autotune) their kernels on first
+    // use, which is not the layer's run time.
+    for rep in 0..=args.reps {
         let (t, nl) = time(|| std::sync::Arc::new(fixed_radius_search(&pts, &pts, radius, ascc).unwrap()));
         search.push(t);
         edges = nl.num_edges();
@@ -121,6 +123,8 @@ fn main() {
             let (cin, cout) = if ascc { (32, 3) } else { (8, 32) };
             a.prepare(cin, cout);
             b.prepare(cin, cout);
+            // Uploads to a GPU are queued: wait for them here, not in the first forward.
+            dev.sync().expect("device sync");
             (a, b)
         });
         taps_ms.push(t_taps);
@@ -130,6 +134,8 @@ fn main() {
         taps = if args.generic { st.host().tap_list().weight.len() } else { 0 };
         let feats = Tensor::<2>::random([args.n, cin], Distribution::Normal(0.0, 1.0), &dev);
         let (layer_c, layer_a) = (cconv_cfg.init(&dev), ascc_cfg.init(&dev));
+        // Inputs and weights drawn before the clock starts (devices run lazily).
+        let _ = (feats.clone().into_data(), layer_c.kernel.val().into_data(), layer_a.half_kernel.val().into_data());
         let run = || {
             let out = if ascc { layer_a.forward(feats.clone(), &st) } else { layer_c.forward(feats.clone(), &st) };
             out.into_data()
@@ -138,6 +144,7 @@ fn main() {
         fwd.push(t);
         let feats_ad = Tensor::<2>::from_data(feats.into_data(), &ad).require_grad();
         let (layer_c, layer_a) = (cconv_cfg.init(&ad), ascc_cfg.init(&ad));
+        let _ = (layer_c.kernel.val().into_data(), layer_a.half_kernel.val().into_data());
         let (t, _) = time(|| {
             let out = if ascc {
                 layer_a.forward(feats_ad.clone(), &st_ad)
@@ -153,6 +160,11 @@ fn main() {
             (feats_ad.grad(&grads).unwrap().into_data(), kernel_grad.expect("kernel gradient"))
         });
         fwd_bwd.push(t);
+        if rep == 0 {
+            for v in [&mut search, &mut stencil, &mut fwd, &mut fwd_bwd, &mut taps_ms, &mut prep_ms] {
+                v.clear();
+            }
+        }
     }
     let (search, stencil, fwd, fwd_bwd) = (median(search), median(stencil), median(fwd), median(fwd_bwd));
     let (taps_ms, prep_ms) = (median(taps_ms), median(prep_ms));
