@@ -64,6 +64,10 @@ pub fn first_non_finite(p: &[Point]) -> Option<usize> {
 /// One time step of `network` from `(pos, vel)`; `step` (0-based) only labels errors.
 pub fn step(network: &Network, scene: &Scene, pos: Tensor<2>, vel: Tensor<2>, step: usize) -> Result<Step, SimError> {
     let cfg = &network.config;
+    if pos.dims()[0] == 0 {
+        // Before any tensor op: GPU backends do not all take zero-row tensors.
+        return Err(SimError::Network { step, source: NetworkError::Input("the scene has no fluid particles".into()) });
+    }
     let device = pos.device();
     let t0 = std::time::Instant::now();
     let (pos_star_t, vel_star) = cfg.integrator.predict(pos.clone(), vel, cfg.dt, scene.gravity);

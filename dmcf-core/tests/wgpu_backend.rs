@@ -90,3 +90,16 @@ fn cconv_on_wgpu_equals_ndarray() {
 fn ascc_on_wgpu_equals_ndarray() {
     compare(true, 6 * 3 * 6 * 8 * 3);
 }
+
+/// An empty scene is the simulator's clear error on wgpu too (zero-row tensors made the GPU
+/// backend's broadcast panic in the predictor before the check moved ahead of it).
+#[test]
+fn an_empty_scene_on_wgpu_is_a_clear_error() {
+    use dmcf_core::network::{Network, NetworkConfig, Preset};
+    use dmcf_core::simulator::{rollout, Scene};
+    let dev = device(BackendKind::Wgpu).unwrap();
+    let net = Network::init(&NetworkConfig::preset(Preset::Dlf), &dev);
+    let scene = Scene { boundary: vec![], normals: vec![], gravity: net.config.gravity };
+    let err = rollout(&net, &scene, &[], &[], 3, &dev, |_, _, _, _| {}).err().expect("an error").to_string();
+    assert!(err.contains("no fluid particles"), "{err}");
+}
