@@ -130,6 +130,11 @@ pub fn rollout(
     for k in 0..frames {
         let t0 = std::time::Instant::now();
         let s = step(network, scene, pos, vel, k)?;
+        if !crate::device::is_ndarray(device) {
+            // A GPU runs the step asynchronously: wait for it here, so that its time counts as
+            // the network's and not as the host copy's. (A failure surfaces in the read below.)
+            let _ = device.sync();
+        }
         let th = std::time::Instant::now();
         let p = host_points(s.pos.clone());
         let v = host_points(s.vel.clone());
