@@ -196,6 +196,14 @@ pub struct EvalSection {
     /// = all. The others are reported as null.
     #[serde(default)]
     pub metrics: Vec<String>,
+    /// One-step errors as well (networks): the model steps once from every ground-truth frame
+    /// and is scored against the next (mean distance and RMSE), as many steps again as the
+    /// rollout.
+    #[serde(default = "d_one_step")]
+    pub one_step: bool,
+}
+fn d_one_step() -> bool {
+    true
 }
 fn d_split() -> String {
     "test".into()
@@ -210,6 +218,7 @@ impl Default for EvalSection {
             dataset: None,
             generate: None,
             metrics: Vec::new(),
+            one_step: d_one_step(),
         }
     }
 }

@@ -6,9 +6,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use dmcf_core::device::device;
 use dmcf_core::network::import::{import_dlf, import_dmcf};
-use dmcf_core::simulator::{rollout, StepTimes};
+use dmcf_core::simulator::{host_points, rollout, step, tensor_points, StepTimes};
 use dmcf_core::Network;
 use dmcf_data::compare::{compare, CompareOptions, FrameMetrics, MetricSet};
+use dmcf_data::metrics::{mean_distance, rmse};
 use dmcf_data::{write_frames, Frame};
 use serde::Serialize;
 
@@ -70,6 +71,30 @@ pub fn predict_timed(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec
     Ok((frames, times))
 }
 
+/// One-step errors: the mean over frames k of the distance (m) and RMSE (m) between the model's
+/// step from ground-truth frame k and ground-truth frame k + 1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OneStep {
+    pub mean_distance: f64,
+    pub rmse: f64,
+}
+
+/// [`OneStep`] of `net` over the first `steps` frames of `sd`.
+pub fn one_step(net: &Network, sd: &SceneData, steps: usize) -> Result<OneStep> {
+    let dev = net.device();
+    let (mut dist, mut err) = (0.0, 0.0);
+    for k in 0..steps {
+        let (f, next) = (&sd.frames[k], &sd.frames[k + 1]);
+        let s = step(net, &sd.scene, tensor_points(&f.pos, &dev), tensor_points(&f.vel, &dev), k)
+            .with_context(|| format!("one-step prediction of {} from frame {k}", sd.file.display()))?;
+        let p = host_points(s.pos);
+        dist += mean_distance(&p, &next.pos);
+        err += rmse(&p, &next.pos);
+    }
+    let n = steps.max(1) as f64;
+    Ok(OneStep { mean_distance: dist / n, rmse: err / n })
+}
+
 /// Per-scene result of `dmcf eval`.
 #[derive(Debug, Serialize)]
 pub struct SceneEval {
@@ -77,6 +102,9 @@ pub struct SceneEval {
     pub frames: usize,
     pub seconds_per_step: f64,
     pub mean: FrameMetrics,
+    /// One-step errors (networks, with `[eval] one_step`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub one_step: Option<OneStep>,
 }
 
 /// The whole evaluation.
@@ -86,7 +114,13 @@ pub struct EvalReport {
     pub scenes: Vec<SceneEval>,
     /// Means over scenes (EMD over the scenes where it was computed).
     pub mean: FrameMetrics,
+    /// Mean one-step errors over the scenes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub one_step: Option<OneStep>,
 }
+
+/// A one-step predictor `(scene, steps) → one-step errors`.
+pub type OneStepFn<'a> = &'a dyn Fn(&SceneData, usize) -> Result<OneStep>;
 
 fn average(ms: &[&FrameMetrics]) -> FrameMetrics {
     let n = ms.len().max(1) as f64;
@@ -111,15 +145,19 @@ fn average(ms: &[&FrameMetrics]) -> FrameMetrics {
 
 /// Rollouts of `net` on `cfg.eval.split`; writes a picture of each scene's last frame into
 /// `out_dir`.
+/// With `[eval] one_step`, also the one-step errors.
 pub fn evaluate(cfg: &TrainConfig, net: &Network, out_dir: &Path) -> Result<EvalReport> {
-    evaluate_with(cfg, out_dir, |sd, steps| predict(net, sd, steps))
+    let one: OneStepFn = &|sd, steps| one_step(net, sd, steps);
+    evaluate_with(cfg, out_dir, |sd, steps| predict(net, sd, steps), cfg.eval.one_step.then_some(one))
 }
 
-/// Like [`evaluate`] with any predictor `(scene, steps) → (frames incl. frame 0, s/step)`.
+/// Like [`evaluate`] with any predictor `(scene, steps) → (frames incl. frame 0, s/step)`, and
+/// optionally a one-step predictor.
 pub fn evaluate_with(
     cfg: &TrainConfig,
     out_dir: &Path,
     predictor: impl Fn(&SceneData, usize) -> Result<(Vec<Frame>, f64)>,
+    one_step: Option<OneStepFn>,
 ) -> Result<EvalReport> {
     let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
     let scenes = read_split(&dataset, &cfg.eval.split, cfg.model.gravity)?;
@@ -143,10 +181,19 @@ pub fn evaluate_with(
         let png = out_dir.join(format!("{}.png", sd.name().trim_end_matches(".msgpack.zst")));
         let last = pred.last().expect("frame 0 at least");
         scatter(&png, &[(&sd.scene.boundary, WALL), (&sd.frames[steps].pos, TRUTH), (&last.pos, PRED)], 512)?;
-        out.push(SceneEval { scene: sd.name(), frames: steps, seconds_per_step: sps, mean: c.mean });
+        let one = one_step.map(|f| f(sd, steps)).transpose()?;
+        out.push(SceneEval { scene: sd.name(), frames: steps, seconds_per_step: sps, mean: c.mean, one_step: one });
     }
     let mean = average(&out.iter().map(|s| &s.mean).collect::<Vec<_>>());
-    Ok(EvalReport { split: cfg.eval.split.clone(), scenes: out, mean })
+    let ones: Vec<OneStep> = out.iter().filter_map(|s| s.one_step).collect();
+    let one_step = (!ones.is_empty()).then(|| {
+        let n = ones.len() as f64;
+        OneStep {
+            mean_distance: ones.iter().map(|o| o.mean_distance).sum::<f64>() / n,
+            rmse: ones.iter().map(|o| o.rmse).sum::<f64>() / n,
+        }
+    });
+    Ok(EvalReport { split: cfg.eval.split.clone(), scenes: out, mean, one_step })
 }
 
 /// Prints a report as a table.
@@ -173,6 +220,9 @@ pub fn print_report(r: &EvalReport) {
         row(&s.scene, s.frames.to_string(), &s.mean, format!("{:.4}", s.seconds_per_step));
     }
     row("mean", String::new(), &r.mean, String::new());
+    if let Some(o) = r.one_step {
+        println!("one step (from every ground-truth frame): mean dist {:.3e}, RMSE {:.3e}", o.mean_distance, o.rmse);
+    }
 }
 
 /// `dmcf rollout`: `steps` steps from frame 0 of `scene`, frames written to `out`.

@@ -136,9 +136,12 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             let m = crate::baseline::manifest(&dataset)?;
             let dt = args.sph_dt.unwrap_or(m.dt);
             println!("baseline: our SPH solver with sub-steps ≤ {dt} s");
-            evaluate_with(&cfg, &cfg.train.out.join("eval-sph"), |sd, steps| {
-                crate::baseline::sph_rollout(&m, sd, steps, dt)
-            })?
+            evaluate_with(
+                &cfg,
+                &cfg.train.out.join("eval-sph"),
+                |sd, steps| crate::baseline::sph_rollout(&m, sd, steps, dt),
+                None,
+            )?
         }
         Some(other) => anyhow::bail!("unknown baseline `{other}` (expected sph)"),
     };
