@@ -2,6 +2,7 @@
 //! hydrostatic pressure profile, a dam break's surge front follows the Martin & Moyce (1952)
 //! experiment, and a free-falling blob changes momentum by exactly the external force.
 
+use dmcf_data::sph::dam_break::{DamBreak, MARTIN_MOYCE};
 use dmcf_data::sph::scene::{box_boundary, lattice_block};
 use dmcf_data::sph::{Solver, SolverConfig};
 
@@ -83,57 +84,21 @@ fn hydrostatic_column_holds_density_and_pressure() {
     assert!(worst <= 0.05, "a layer's pressure is off by {worst} of ρ0 g H");
 }
 
-/// Martin & Moyce (1952), square column (n² = 1, a = 2.25 in): surge-front position Z = z/a
-/// against T = t·√(2g/a), as tabulated in their paper and reproduced in many SPH validations
-/// (e.g. Koshizuka & Oka 1996).
-const MARTIN_MOYCE: [(f64, f64); 10] = [
-    (0.41, 1.11),
-    (0.84, 1.22),
-    (1.19, 1.44),
-    (1.43, 1.67),
-    (1.63, 1.89),
-    (1.83, 2.11),
-    (1.98, 2.33),
-    (2.20, 2.56),
-    (2.32, 2.78),
-    (2.51, 3.00),
-];
-
-/// A 2D dam break (a = 0.1 m column, 4 mm spacing) released from hydrostatic rest behind a gate;
-/// returns the relative deviation of the surge front from Martin & Moyce at each tabulated T.
+/// The dam break of `DamBreak::default()` (a = 0.1 m square column, 4 mm) with the given XSPH and
+/// wall friction; returns `(T, deviation)` against Martin & Moyce at each tabulated T.
 fn dam_break_front_deviation(viscosity: f64, boundary_viscosity: f64) -> Vec<(f64, f64)> {
-    let (a, d) = (0.1, 0.004);
-    let mut cfg = SolverConfig::new(2, d);
-    cfg.viscosity = viscosity;
-    cfg.boundary_viscosity = boundary_viscosity;
-    let active = cfg.active_axes();
-    let x = lattice_block([0.0, 0.0, 0.0], [a, a, 0.0], d, active);
-    let (tank, _) = box_boundary([0.0, 0.0, 0.0], [5.0 * a, 2.0 * a, 0.0], d, 2, active);
-    // As in the experiment, the column starts at rest in hydrostatic equilibrium behind a gate,
-    // which is lifted at t = 0.
-    let (gated, _) = box_boundary([0.0, 0.0, 0.0], [a, 2.0 * a, 0.0], d, 2, active);
-    let v = vec![[0.0; 3]; x.len()];
-    let mut s = Solver::new(cfg, x, v, gated).unwrap();
-    s.advance(0.5).unwrap();
-    s.v.iter_mut().for_each(|v| *v = [0.0; 3]);
-    s.time = 0.0;
-    s.set_boundary(tank);
-    let g = 9.81;
-    let t_of = |big_t: f64| big_t / (2.0 * g / a).sqrt();
-    let mut out = Vec::new();
-    for (big_t, z_exp) in MARTIN_MOYCE {
-        s.advance(t_of(big_t) - s.time).unwrap();
-        let front = s.x.iter().map(|p| p[0]).fold(f64::MIN, f64::max) + 0.5 * d;
-        let z = front / a;
+    let run = DamBreak { viscosity, boundary_viscosity, ..DamBreak::default() };
+    let samples = run.run(&MARTIN_MOYCE).unwrap();
+    for s in &samples {
         eprintln!(
-            "dam break (XSPH {viscosity}, wall friction {boundary_viscosity}): T = {big_t:.2} (t = {:.4} s): \
-             Z = {z:.3}, experiment {z_exp:.2} ({:+.1} %)",
-            s.time,
-            100.0 * (z - z_exp) / z_exp
+            "dam break (XSPH {viscosity}, wall friction {boundary_viscosity}): T = {:.2}: Z = {:.3}, experiment {:.2} ({:+.1} %)",
+            s.big_t,
+            s.z,
+            s.z_exp,
+            100.0 * s.deviation()
         );
-        out.push((big_t, (z - z_exp) / z_exp));
     }
-    out
+    samples.iter().map(|s| (s.big_t, s.deviation())).collect()
 }
 
 #[test]
