@@ -1,5 +1,6 @@
 //! Frame-by-frame comparison of a predicted rollout with ground truth (`dmcf compare`).
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::emd::emd_squared;
@@ -114,32 +115,38 @@ pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<
     let boundary: Vec<[f32; 3]> =
         truth.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
     let n = pred.len().min(truth.len());
-    let mut frames = Vec::with_capacity(n);
-    for t in 0..n {
-        let (p, g) = (&pred[t], &truth[t]);
-        if p.len() != g.len() {
-            return Err(format!("frame {t}: prediction has {} particles, truth {}", p.len(), g.len()));
-        }
-        let m = &opt.metrics;
-        let emd = (m.emd && p.len() <= opt.emd_max_particles).then(|| emd_squared(&p.pos, &g.pos));
-        let momentum_change = (m.momentum && t > 0 && pred[t - 1].len() == p.len() && p.m.len() == p.len())
-            .then(|| metrics::momentum_change(&pred[t - 1].vel, &p.vel, &p.m, opt.dt, opt.gravity));
-        let asked = |on: bool, f: &dyn Fn() -> f64| if on { f() } else { f64::NAN };
-        frames.push(FrameMetrics {
-            frame: t,
-            particles: p.len(),
-            mean_distance: asked(m.distance, &|| metrics::mean_distance(&p.pos, &g.pos)),
-            rmse: asked(m.distance, &|| metrics::rmse(&p.pos, &g.pos)),
-            emd,
-            velocity_jsd: asked(m.velocity, &|| metrics::velocity_jsd(&p.vel, &g.vel, opt.bins)),
-            velocity_kl_components: asked(m.velocity, &|| metrics::velocity_kl_components(&p.vel, &g.vel, opt.bins)),
-            max_density_deviation: asked(m.density, &|| {
-                metrics::max_density_deviation(&p.pos, &g.pos, &boundary, opt.density_radius)
-            }),
-            centre_of_mass_error: asked(m.centre_of_mass, &|| metrics::centre_of_mass_error(&p.pos, &g.pos)),
-            momentum_change,
-        });
+    if let Some(t) = (0..n).find(|&t| pred[t].len() != truth[t].len()) {
+        return Err(format!("frame {t}: prediction has {} particles, truth {}", pred[t].len(), truth[t].len()));
     }
+    // Frames in parallel: each frame's metrics are independent, and the exact EMD of a large
+    // scene (seconds per frame) is sequential inside.
+    let frames: Vec<FrameMetrics> = (0..n)
+        .into_par_iter()
+        .map(|t| {
+            let (p, g) = (&pred[t], &truth[t]);
+            let m = &opt.metrics;
+            let emd = (m.emd && p.len() <= opt.emd_max_particles).then(|| emd_squared(&p.pos, &g.pos));
+            let momentum_change = (m.momentum && t > 0 && pred[t - 1].len() == p.len() && p.m.len() == p.len())
+                .then(|| metrics::momentum_change(&pred[t - 1].vel, &p.vel, &p.m, opt.dt, opt.gravity));
+            let asked = |on: bool, f: &dyn Fn() -> f64| if on { f() } else { f64::NAN };
+            FrameMetrics {
+                frame: t,
+                particles: p.len(),
+                mean_distance: asked(m.distance, &|| metrics::mean_distance(&p.pos, &g.pos)),
+                rmse: asked(m.distance, &|| metrics::rmse(&p.pos, &g.pos)),
+                emd,
+                velocity_jsd: asked(m.velocity, &|| metrics::velocity_jsd(&p.vel, &g.vel, opt.bins)),
+                velocity_kl_components: asked(m.velocity, &|| {
+                    metrics::velocity_kl_components(&p.vel, &g.vel, opt.bins)
+                }),
+                max_density_deviation: asked(m.density, &|| {
+                    metrics::max_density_deviation(&p.pos, &g.pos, &boundary, opt.density_radius)
+                }),
+                centre_of_mass_error: asked(m.centre_of_mass, &|| metrics::centre_of_mass_error(&p.pos, &g.pos)),
+                momentum_change,
+            }
+        })
+        .collect();
     let mean_of = |f: &dyn Fn(&FrameMetrics) -> Option<f64>| {
         let v: Vec<f64> = frames.iter().filter_map(f).collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)

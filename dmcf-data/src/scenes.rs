@@ -135,6 +135,15 @@ pub struct Liquid3d {
     pub max_speed: f64,
     #[serde(default = "l3_visc")]
     pub viscosity: f64,
+    /// Floor tiles along x and z (scale-up scenes): the box is `tiles[0] · box_size[0]` by
+    /// `tiles[1] · box_size[2]` with the same height, and every tile draws its own bodies as a
+    /// one-tile scene would, with no walls between tiles. `[1, 1]` (the default) is the plain
+    /// family; tile (0, 0) always draws exactly its bodies.
+    #[serde(default = "l3_tiles")]
+    pub tiles: [usize; 2],
+}
+fn l3_tiles() -> [usize; 2] {
+    [1, 1]
 }
 fn l3_radius() -> f64 {
     0.025
@@ -234,6 +243,9 @@ impl Family {
                 }
                 if !(c.max_speed >= 0.0 && c.max_speed.is_finite()) {
                     return Err(bad("liquid3d", "max_speed", format!("must be ≥ 0, got {}", c.max_speed)));
+                }
+                if c.tiles.contains(&0) {
+                    return Err(bad("liquid3d", "tiles", format!("must be at least [1, 1], got {:?}", c.tiles)));
                 }
                 Ok(())
             }
@@ -392,23 +404,31 @@ impl Family {
                 solver.viscosity = c.viscosity;
                 let active = solver.active_axes();
                 let b = c.box_size;
-                let (boundary, boundary_normals) = box_boundary([0.0; 3], b, d, 2, active);
+                let whole = [b[0] * c.tiles[0] as f64, b[1], b[2] * c.tiles[1] as f64];
+                let (boundary, boundary_normals) = box_boundary([0.0; 3], whole, d, 2, active);
                 let mut pos: Vec<[f64; 3]> = Vec::new();
                 let mut vel = Vec::new();
-                for _ in 0..rng.gen_range(1..=c.max_bodies.max(1)) {
-                    let size: Vec<f64> = (0..3).map(|a| rng.gen_range(0.25..0.6) * b[a]).collect();
-                    let lo: Vec<f64> = (0..3).map(|a| rng.gen_range(0.0..(b[a] - size[a]).max(1e-6))).collect();
-                    let v: Vec<f64> = (0..3).map(|_| rng.gen_range(-c.max_speed..c.max_speed)).collect();
-                    for p in lattice_block(
-                        [lo[0], lo[1], lo[2]],
-                        [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]],
-                        d,
-                        active,
-                    ) {
-                        let taken = pos.iter().any(|q| (0..3).all(|a| (q[a] - p[a]).abs() < 0.75 * d));
-                        if !taken {
-                            pos.push(p);
-                            vel.push([v[0], v[1], v[2]]);
+                for (tx, tz) in (0..c.tiles[0]).flat_map(|tx| (0..c.tiles[1]).map(move |tz| (tx, tz))) {
+                    let origin = [tx as f64 * b[0], 0.0, tz as f64 * b[2]];
+                    // Bodies of one tile overlap only each other: the overlap test looks at this
+                    // tile's particles (a lattice point is never within 0.75 d of another tile's).
+                    let first = pos.len();
+                    for _ in 0..rng.gen_range(1..=c.max_bodies.max(1)) {
+                        let size: Vec<f64> = (0..3).map(|a| rng.gen_range(0.25..0.6) * b[a]).collect();
+                        let lo: Vec<f64> =
+                            (0..3).map(|a| origin[a] + rng.gen_range(0.0..(b[a] - size[a]).max(1e-6))).collect();
+                        let v: Vec<f64> = (0..3).map(|_| rng.gen_range(-c.max_speed..c.max_speed)).collect();
+                        for p in lattice_block(
+                            [lo[0], lo[1], lo[2]],
+                            [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]],
+                            d,
+                            active,
+                        ) {
+                            let taken = pos[first..].iter().any(|q| (0..3).all(|a| (q[a] - p[a]).abs() < 0.75 * d));
+                            if !taken {
+                                pos.push(p);
+                                vel.push([v[0], v[1], v[2]]);
+                            }
                         }
                     }
                 }
@@ -510,5 +530,36 @@ mod tests {
         for p in &a.pos {
             assert!(p[0] > 0.0 && p[1] > 0.0 && p[0] < 0.5 && p[1] < 0.5);
         }
+    }
+
+    #[test]
+    fn tiled_liquid3d_scales_the_floor_and_keeps_the_first_tile() {
+        let one: Liquid3d = toml::from_str("box_size = [0.4, 0.5, 0.4]\nmax_bodies = 2").unwrap();
+        let tiled = Liquid3d { tiles: [3, 2], ..one.clone() };
+        let (a, b) = (Family::Liquid3d(one).scene(7, 1), Family::Liquid3d(tiled).scene(7, 1));
+        // Tile (0, 0) draws first, from the same stream: its particles are the 1-tile scene's.
+        assert_eq!(b.pos[..a.pos.len()], a.pos[..]);
+        assert_eq!(b.vel[..a.vel.len()], a.vel[..]);
+        assert!(b.pos.len() > 3 * a.pos.len() / 2, "{} vs {}", b.pos.len(), a.pos.len());
+        // Every tile holds bodies, all inside the 1.2 × 0.5 × 0.8 m box, and no two particles
+        // start closer than a spacing.
+        let tile = |p: &[f64; 3]| ((p[0] / 0.4) as usize, (p[2] / 0.4) as usize);
+        let mut seen = std::collections::BTreeSet::new();
+        for p in &b.pos {
+            assert!(p[0] > 0.0 && p[0] < 1.2 && p[1] > 0.0 && p[1] < 0.5 && p[2] > 0.0 && p[2] < 0.8, "{p:?}");
+            seen.insert(tile(p));
+        }
+        assert_eq!(seen.len(), 6);
+        let bx = |pts: &[[f64; 3]], a: usize| pts.iter().map(|p| p[a]).fold(f64::MIN, f64::max);
+        assert!(bx(&b.boundary, 0) > 1.2 && bx(&b.boundary, 2) > 0.8 && (bx(&b.boundary, 1) - bx(&a.boundary, 1)).abs() < 1e-12);
+        let d = 0.05;
+        for (i, p) in b.pos.iter().enumerate() {
+            for q in &b.pos[i + 1..] {
+                assert!((0..3).any(|k| (p[k] - q[k]).abs() >= 0.75 * d), "{p:?} {q:?}");
+            }
+        }
+        let zero = toml::from_str::<Liquid3d>("tiles = [0, 2]").unwrap();
+        let err = Family::Liquid3d(zero).validate().unwrap_err().to_string();
+        assert!(err.contains("tiles"), "{err}");
     }
 }
