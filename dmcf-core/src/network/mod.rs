@@ -168,6 +168,12 @@ mod tests {
         (pos, vel)
     }
 
+    /// `n` wall particles scattered on the plane y = −0.05 under the blob, normals up.
+    fn floor(r: &mut impl Rng, n: usize) -> (Vec<Point>, Vec<Point>) {
+        let wall: Vec<Point> = (0..n).map(|_| [r.gen_range(-0.1..0.5), -0.05, r.gen_range(-0.1..0.5)]).collect();
+        (wall, vec![[0.0, 1.0, 0.0]; n])
+    }
+
     fn correction(
         net: &Network,
         pos: &[Point],
@@ -256,8 +262,7 @@ mod tests {
         let d = dev();
         let (pos, vel) = blob(150, 13);
         let mut r = rng(14);
-        let wall: Vec<Point> = (0..120).map(|_| [r.gen_range(-0.1..0.5), -0.05, r.gen_range(-0.1..0.5)]).collect();
-        let normals = vec![[0.0, 1.0, 0.0]; wall.len()];
+        let (wall, normals) = floor(&mut r, 120);
         for preset in [Preset::Liquid3d, Preset::Dlf] {
             let mut net = Network::init_seeded(&NetworkConfig::preset(preset), &d, 6);
             let (whole, _) = correction(&net, &pos, &vel, &wall, &normals);
@@ -301,8 +306,7 @@ mod tests {
         let d = dev();
         let (pos, vel) = blob(300, 21);
         let mut r = rng(22);
-        let wall: Vec<Point> = (0..150).map(|_| [r.gen_range(-0.1..0.5), -0.05, r.gen_range(-0.1..0.5)]).collect();
-        let normals = vec![[0.0, 1.0, 0.0]; wall.len()];
+        let (wall, normals) = floor(&mut r, 150);
         let step_with = |net: &Network, wall: &[Point], normals: &[Point]| {
             let mut g = StepGraph::new(&d);
             let input = StepInput {

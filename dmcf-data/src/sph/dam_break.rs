@@ -25,15 +25,8 @@ pub const MARTIN_MOYCE: [(f64, f64); 10] = [
 /// Koshizuka & Oka (1996), their own experiment with a column of width L = 0.146 m and height 2L
 /// (n² = 2): surge front `(T, Z)` with T = t·√(2g/L), Z = z/L, as digitised in PySPH's
 /// `db_exp_data.py`.
-pub const KOSHIZUKA_OKA: [(f64, f64); 7] = [
-    (0.381, 1.111),
-    (0.769, 1.252),
-    (1.153, 1.505),
-    (1.537, 1.892),
-    (1.935, 2.241),
-    (2.323, 2.615),
-    (2.719, 3.003),
-];
+pub const KOSHIZUKA_OKA: [(f64, f64); 7] =
+    [(0.381, 1.111), (0.769, 1.252), (1.153, 1.505), (1.537, 1.892), (1.935, 2.241), (2.323, 2.615), (2.719, 3.003)];
 
 /// Gravity of the experiments (m/s²).
 const G: f64 = 9.81;
@@ -83,7 +76,34 @@ impl DamBreak {
     /// Settles the column behind a gate at x = a, lifts the gate at t = 0 and samples the front
     /// at every `(T, Z_exp)` of `reference` (ascending T). The tank is 5a wide (8a for n² > 1, so
     /// the front stays clear of the far wall up to T ≈ 3.5) and a + n²a high.
+    ///
+    /// # Errors
+    /// [`SolverError::Config`] naming the field when a length, the aspect or a coefficient is
+    /// not a positive (coefficients: non-negative) finite number, or the column holds no particle;
+    /// the solver's own errors otherwise.
     pub fn run(&self, reference: &[(f64, f64)]) -> Result<Vec<FrontSample>, SolverError> {
+        let bad =
+            |what: &str, v: f64| SolverError::Config(format!("dam break: {what} must be a positive number, got {v}"));
+        for (what, v) in [("width", self.width), ("aspect", self.aspect), ("spacing", self.spacing)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(bad(what, v));
+            }
+        }
+        for (what, v) in
+            [("viscosity", self.viscosity), ("boundary_viscosity", self.boundary_viscosity), ("settle", self.settle)]
+        {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(SolverError::Config(format!("dam break: {what} must be ≥ 0, got {v}")));
+            }
+        }
+        if self.spacing > self.width.min(self.aspect * self.width) {
+            return Err(SolverError::Config(format!(
+                "dam break: spacing {} is wider than the column ({} × {} m)",
+                self.spacing,
+                self.width,
+                self.aspect * self.width
+            )));
+        }
         let (a, d) = (self.width, self.spacing);
         let mut cfg = SolverConfig::new(2, d);
         cfg.viscosity = self.viscosity;
@@ -135,5 +155,18 @@ mod tests {
         let samples = run.run(&MARTIN_MOYCE[..4]).unwrap();
         assert!(samples.windows(2).all(|w| w[1].z > w[0].z));
         assert!(samples[0].z > 1.0 && samples[0].z < 1.3, "{samples:?}");
+    }
+
+    #[test]
+    fn bad_settings_are_errors_naming_the_field() {
+        for (run, field) in [
+            (DamBreak { spacing: 0.0, ..DamBreak::default() }, "spacing"),
+            (DamBreak { aspect: f64::NAN, ..DamBreak::default() }, "aspect"),
+            (DamBreak { boundary_viscosity: -1.0, ..DamBreak::default() }, "boundary_viscosity"),
+            (DamBreak { spacing: 0.5, ..DamBreak::default() }, "wider than the column"),
+        ] {
+            let err = run.run(&MARTIN_MOYCE).unwrap_err().to_string();
+            assert!(err.contains(field), "{err}");
+        }
     }
 }
