@@ -2,9 +2,9 @@
 //! tabulated time of Martin & Moyce (1952) or Koshizuka & Oka (1996) and the worst deviation.
 //!
 //! ```text
-//! cargo run --release -p dmcf-data --example dam_break -- [mm|ko] [aspect n²] [spacing m] [xsph] [wall friction]
+//! cargo run --release -p dmcf-data --example dam_break -- [mm|ko] [aspect n²] [spacing m] [xsph] [wall friction] [width m]
 //! ```
-//! Defaults: `mm 1 0.004 0.01 0.1` (the validation test's run).
+//! Defaults: `mm 1 0.004 0.01 0.1 0.1` (the validation test's run).
 use dmcf_data::sph::dam_break::{worst_deviation, DamBreak, KOSHIZUKA_OKA, MARTIN_MOYCE};
 
 fn main() -> Result<(), String> {
@@ -22,6 +22,7 @@ fn main() -> Result<(), String> {
         spacing: num(2, "spacing", 0.004)?,
         viscosity: num(3, "xsph", 0.01)?,
         boundary_viscosity: num(4, "wall friction", 0.1)?,
+        width: num(5, "width", 0.1)?,
         ..DamBreak::default()
     };
     println!("{run:?} against {name}");

@@ -551,7 +551,11 @@ mod tests {
         }
         assert_eq!(seen.len(), 6);
         let bx = |pts: &[[f64; 3]], a: usize| pts.iter().map(|p| p[a]).fold(f64::MIN, f64::max);
-        assert!(bx(&b.boundary, 0) > 1.2 && bx(&b.boundary, 2) > 0.8 && (bx(&b.boundary, 1) - bx(&a.boundary, 1)).abs() < 1e-12);
+        assert!(
+            bx(&b.boundary, 0) > 1.2
+                && bx(&b.boundary, 2) > 0.8
+                && (bx(&b.boundary, 1) - bx(&a.boundary, 1)).abs() < 1e-12
+        );
         let d = 0.05;
         for (i, p) in b.pos.iter().enumerate() {
             for q in &b.pos[i + 1..] {
