@@ -166,7 +166,10 @@ fn bench_measures_every_row_against_the_reference() {
     };
     let r = dmcf_train::bench::bench(&args).unwrap();
     let kinds: Vec<&str> = r.rows.iter().map(|r| r.kind.as_str()).collect();
-    assert_eq!(kinds, ["reference", "sph", "sph", "network", "network", "network", "network", "network", "network"]);
+    // All skips, none, each of the four alone off, the levels dropped.
+    let mut want = vec!["reference", "sph", "sph"];
+    want.extend(["network"; 7]);
+    assert_eq!(kinds, want);
     assert_eq!(r.rows[0].mean_distance, 0.0);
     for row in &r.rows[1..] {
         assert!(row.mean_distance > 0.0 && row.mean_distance.is_finite(), "{row:?}");

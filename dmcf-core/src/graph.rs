@@ -10,7 +10,11 @@ use burn::tensor::{DType, Device};
 use crate::ascc::AsccConfig;
 use crate::cconv::CConvConfig;
 use crate::filter::{FilterGeometry, Window};
-use crate::neighbors::{check_inputs, flat_axes, FinderKind, NeighborError, NeighborList, NeighborSearch, Point};
+use rayon::prelude::*;
+
+use crate::neighbors::{
+    check_inputs, flat_axes, offsets_of, split_runs, FinderKind, NeighborError, NeighborList, NeighborSearch, Point,
+};
 use crate::stencil::Chunks;
 use crate::stencil::{DeviceStencil, Stencil};
 
@@ -41,6 +45,8 @@ pub struct StepGraph {
     /// Candidate finder of the searches (identical lists; see [`FinderKind`]).
     pub finder: FinderKind,
     searches: HashMap<(usize, usize), Arc<NeighborSearch>>,
+    /// Sets that are rows of another set: id → (parent id, ascending parent rows).
+    subsets: HashMap<usize, (usize, Arc<Vec<u32>>)>,
 }
 
 impl StepGraph {
@@ -55,6 +61,7 @@ impl StepGraph {
             chunk_rows: None,
             finder: FinderKind::Auto,
             searches: HashMap::new(),
+            subsets: HashMap::new(),
         }
     }
 
@@ -62,6 +69,79 @@ impl StepGraph {
     pub fn add_set(&mut self, points: Vec<Point>) -> usize {
         self.sets.push(Arc::new(points));
         self.sets.len() - 1
+    }
+
+    /// Adds the set of rows `rows` (ascending) of set `parent`; returns its id. Its lists are
+    /// cut from the parent's lists where those exist (the same lists a search returns).
+    ///
+    /// # Panics
+    /// When `rows` is not ascending or addresses a row the parent lacks (a caller's bug).
+    pub fn add_subset(&mut self, parent: usize, rows: Vec<u32>) -> usize {
+        let of = &self.sets[parent];
+        assert!(rows.windows(2).all(|w| w[0] < w[1]) && rows.last().is_none_or(|&r| (r as usize) < of.len()));
+        let points = rows.iter().map(|&r| of[r as usize]).collect();
+        let id = self.add_set(points);
+        self.subsets.insert(id, (parent, Arc::new(rows)));
+        id
+    }
+
+    /// The list of (`data`, `queries`) cut from a list on their parent sets, when `queries`
+    /// (and possibly `data`) is a subset and the parents' list exists with the same radius and
+    /// rule, or without dropping coincident points (they are dropped here): each query's run
+    /// in the parent's order, data rows outside a data subset left out and the rest renumbered
+    /// in ascending order — exactly the searched list.
+    fn cut_from_parent(&self, data: usize, queries: usize, radius: f32, ignore: bool) -> Option<NeighborList> {
+        let (q_parent, q_rows) = self.subsets.get(&queries)?;
+        let d_sub = self.subsets.get(&data);
+        let d_parent = d_sub.map_or(data, |s| s.0);
+        let parent =
+            [ignore, false].iter().find_map(|&ig| self.lists.get(&(d_parent, *q_parent, radius.to_bits(), ig)))?;
+        // Parent data row → row of the data subset (u32::MAX: not in it).
+        let renumber: Option<Vec<u32>> = d_sub.map(|(_, rows)| {
+            let mut map = vec![u32::MAX; parent.num_data];
+            rows.iter().enumerate().for_each(|(k, &r)| map[r as usize] = k as u32);
+            map
+        });
+        let (dpts, qpts) = (&self.sets[data], &self.sets[queries]);
+        // The parent's edge e of query q, renumbered, if it stays.
+        let keep = |q: usize, e: usize| -> Option<u32> {
+            let j = renumber.as_ref().map_or(parent.indices[e], |m| m[parent.indices[e] as usize]);
+            (j != u32::MAX && !(ignore && dpts[j as usize] == qpts[q])).then_some(j)
+        };
+        let all_stay = renumber.is_none() && (parent.ignore_query_point || !ignore);
+        let counts: Vec<usize> = q_rows
+            .par_iter()
+            .enumerate()
+            .map(|(q, &r)| {
+                let run = parent.range(r as usize);
+                if all_stay {
+                    run.len()
+                } else {
+                    run.filter(|&e| keep(q, e).is_some()).count()
+                }
+            })
+            .collect();
+        let offsets = offsets_of(counts, q_rows.len());
+        let total = *offsets.last().unwrap();
+        let (mut indices, mut rel, mut dist2) = (vec![0u32; total], vec![[0.0f32; 3]; total], vec![0.0f32; total]);
+        const BLOCK: usize = 256;
+        let blocks: Vec<_> = (0..q_rows.len()).step_by(BLOCK).map(|q0| q0..(q0 + BLOCK).min(q_rows.len())).collect();
+        let runs =
+            split_runs(&mut indices, &mut rel, &mut dist2, blocks.iter().map(|b| offsets[b.end] - offsets[b.start]));
+        blocks.into_par_iter().zip(runs).for_each(|(block, (idx, rl, d2))| {
+            let mut k = 0;
+            for q in block {
+                for e in parent.range(q_rows[q] as usize) {
+                    if let Some(j) = keep(q, e) {
+                        (idx[k], rl[k], d2[k]) = (j, parent.rel[e], parent.dist2[e]);
+                        k += 1;
+                    }
+                }
+            }
+        });
+        let nl =
+            NeighborList { radius, ignore_query_point: ignore, num_data: dpts.len(), offsets, indices, rel, dist2 };
+        Some(nl)
     }
 
     /// The points of set `id`.
@@ -89,6 +169,13 @@ impl StepGraph {
         let key = (data, queries, radius.to_bits(), ignore_query_point);
         if let Some(nl) = self.lists.get(&key) {
             return Ok(nl.clone());
+        }
+        let t0 = Instant::now();
+        if let Some(nl) = self.cut_from_parent(data, queries, radius, ignore_query_point) {
+            let nl = Arc::new(nl);
+            self.timings.search += t0.elapsed();
+            self.lists.insert(key, nl.clone());
+            return Ok(nl);
         }
         let search = self.search(data, queries, radius)?;
         let t0 = Instant::now();
@@ -215,5 +302,51 @@ impl StepGraph {
             cfg.align_corners
         );
         self.stencil_with(key, (cfg.geometry(), cfg.window, true), (set, set, cfg.radius, true))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbors::fixed_radius_search;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Lists of a subset, cut from the parent set's lists, equal the searched lists: queries a
+    /// subset (data the parent or another set), data and queries the same subset, with the
+    /// parent's rule or dropping coincident points the parent kept; without a parent list the
+    /// subset is searched.
+    #[test]
+    fn subset_lists_equal_their_search() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut pts = |n: usize| -> Vec<Point> { (0..n).map(|_| [rng.gen(), rng.gen(), rng.gen()]).collect() };
+        let (mut a, b) = (pts(600), pts(150));
+        // Coincident points inside the parent set and the subset.
+        a[7] = a[3];
+        a.extend_from_slice(&b[..5]);
+        let rows: Vec<u32> = (0..a.len() as u32).filter(|r| r % 3 != 1).collect();
+        let sub: Vec<Point> = rows.iter().map(|&r| a[r as usize]).collect();
+        #[allow(deprecated)]
+        let device = Device::ndarray();
+        let mut g = StepGraph::new(&device);
+        let (sa, sb) = (g.add_set(a.clone()), g.add_set(b.clone()));
+        let ss = g.add_subset(sa, rows.clone());
+        assert_eq!(g.set(ss), &sub[..]);
+        // Without parent lists: searched.
+        assert_eq!(*g.neighbors(sb, ss, 0.15, false).unwrap(), fixed_radius_search(&b, &sub, 0.15, false).unwrap());
+        for r in [0.1f32, 0.2] {
+            g.neighbors(sa, sa, r, false).unwrap();
+            g.neighbors(sb, sa, r, false).unwrap();
+            for ignore in [false, true] {
+                let cut = g.neighbors(sa, ss, r, ignore).unwrap();
+                assert_eq!(*cut, fixed_radius_search(&a, &sub, r, ignore).unwrap(), "r {r} ignore {ignore}");
+                let cut = g.neighbors(ss, ss, r, ignore).unwrap();
+                assert_eq!(*cut, fixed_radius_search(&sub, &sub, r, ignore).unwrap(), "r {r} ignore {ignore}");
+            }
+            let cut = g.neighbors(sb, ss, r, false).unwrap();
+            assert_eq!(*cut, fixed_radius_search(&b, &sub, r, false).unwrap(), "r {r}");
+            // Cut, not searched: no search structure was built for the subset as data.
+            assert!(!g.searches.contains_key(&(ss, ss)));
+        }
     }
 }

@@ -359,7 +359,7 @@ fn search_grid(grid: &CellGrid, data: &[Point], queries: &[Point], radius: f32, 
 }
 
 /// CSR offsets `[n + 1]` of consecutive runs of `counts` edges (`n` runs).
-fn offsets_of(counts: impl IntoIterator<Item = usize>, n: usize) -> Vec<usize> {
+pub(crate) fn offsets_of(counts: impl IntoIterator<Item = usize>, n: usize) -> Vec<usize> {
     let mut offsets = Vec::with_capacity(n + 1);
     offsets.push(0);
     for c in counts {
@@ -369,10 +369,10 @@ fn offsets_of(counts: impl IntoIterator<Item = usize>, n: usize) -> Vec<usize> {
 }
 
 /// One run of a list's edge arrays: indices, relative positions, squared distances.
-type EdgeRun<'a> = (&'a mut [u32], &'a mut [Point], &'a mut [f32]);
+pub(crate) type EdgeRun<'a> = (&'a mut [u32], &'a mut [Point], &'a mut [f32]);
 
 /// The edge arrays split into consecutive disjoint runs of `lens` edges (to fill in parallel).
-fn split_runs<'a>(
+pub(crate) fn split_runs<'a>(
     indices: &'a mut [u32],
     rel: &'a mut [Point],
     dist2: &'a mut [f32],

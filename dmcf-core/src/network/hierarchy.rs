@@ -211,6 +211,26 @@ impl HierNet {
         };
         let mut prev = vec![Tensor::cat(vec![c_fluid, c_obs, dense], 1)];
 
+        // Neighbour counts of the fluid (level-0 points within r0 of a fluid particle): the
+        // loss weights, and the level-0 rows the output layer reads.
+        let counts = graph.counts(fluid_set, levels[0], cfg.radii[0], false)?;
+        // The output layer reads level 0 only within its radius r0 of the fluid: the last
+        // hierarchical layer and the output layer run on those rows (fluid first, then the
+        // walls near it, in level-0 order, so every sum keeps its order).
+        let last = cfg.channels.len() - 1;
+        let near: Option<(usize, Tensor<1, Int>)> = if skips.unused_rows && last >= 1 {
+            let rows: Vec<u32> = (0..n_all).filter(|&i| i < n || counts[i] > 0).map(|i| i as u32).collect();
+            (rows.len() < n_all).then(|| {
+                let idx = Tensor::from_data(
+                    TensorData::new(rows.iter().map(|&i| i as i64).collect::<Vec<_>>(), [rows.len()]),
+                    &device,
+                );
+                (graph.add_subset(levels[0], rows), idx)
+            })
+        } else {
+            None
+        };
+
         // Hierarchical layers.
         let slots = conv_slots(cfg);
         let dslots = dense_slots(cfg);
@@ -218,18 +238,22 @@ impl HierNet {
             let activated: Vec<Tensor<2>> = prev.iter().map(|f| relu(f.clone())).collect();
             let mut next = Vec::new();
             for out_level in 0..cfg.channels[layer].len().min(used) {
+                // The last layer's level 0 only on the rows the output reads.
+                let rows = near.as_ref().filter(|_| layer == last && out_level == 0);
+                let queries = rows.map_or(levels[out_level], |r| r.0);
+                let on_rows = |t: &Tensor<2>| rows.map_or_else(|| t.clone(), |r| t.clone().select(0, r.1.clone()));
                 let mut acc: Option<Tensor<2>> = None;
                 for (in_level, x) in activated.iter().enumerate() {
                     let k =
                         slots.iter().position(|s| *s == ConvSlot { layer, out_level, in_level }).expect("slot exists");
                     let conv = &self.convs[k];
-                    let st = graph.cconv(&conv.config, levels[in_level], levels[out_level])?;
+                    let st = graph.cconv(&conv.config, levels[in_level], queries)?;
                     let mut y = conv.forward(x.clone(), &st);
                     if in_level == out_level {
                         let d = dslots.iter().position(|&s| s == (layer, out_level)).expect("dense exists");
-                        y = y + self.denses[d].forward(x.clone());
+                        y = y + self.denses[d].forward(on_rows(x));
                         if y.dims()[1] == prev[out_level].dims()[1] {
-                            y = y + prev[out_level].clone();
+                            y = y + on_rows(&prev[out_level]);
                         }
                     }
                     acc = Some(match acc {
@@ -244,13 +268,14 @@ impl HierNet {
 
         // Output layer on level 0.
         let x = relu(prev.swap_remove(0));
+        let out_set = near.as_ref().map_or(levels[0], |r| r.0);
         let out = match (&self.ascc, &self.out_conv) {
             (Some(a), _) => {
-                let st = graph.ascc(&a.config, levels[0])?;
+                let st = graph.ascc(&a.config, out_set)?;
                 a.forward(x, &st)
             }
             (None, Some(c)) => {
-                let st = graph.cconv(&c.config, levels[0], levels[0])?;
+                let st = graph.cconv(&c.config, out_set, out_set)?;
                 c.forward(x, &st)
             }
             (None, None) => unreachable!("a hierarchical network has an output layer"),
@@ -261,7 +286,6 @@ impl HierNet {
         if let Some(r) = &rot {
             correction = rotate_tensor(&r.transpose(), correction);
         }
-        let counts = graph.counts(fluid_set, levels[0], cfg.radii[0], false)?;
         Ok(StepOutput {
             correction,
             fluid_neighbors: counts[..n].iter().map(|&c| c as u32).collect(),

@@ -234,6 +234,57 @@ mod tests {
         }
     }
 
+    /// The unused-rows skip with walls, where it drops rows: the 3D ASCC and No-Sym networks
+    /// over a wide floor (most of it beyond r0 of the fluid, all of it kept by the boundary
+    /// filter) give the same Δx and the same gradients (last hidden layer, input layer, output
+    /// layer) with the skip on and off.
+    #[test]
+    fn unused_rows_skip_is_exact_with_walls() {
+        let ad = dev().autodiff();
+        let (pos, vel) = blob(90, 31);
+        let mut r = rng(32);
+        let wall: Vec<Point> = (0..600).map(|_| [r.gen_range(-0.6..1.0), -0.05, r.gen_range(-0.6..1.0)]).collect();
+        let normals = vec![[0.0, 1.0, 0.0]; wall.len()];
+        let r0 = NetworkConfig::preset(Preset::Liquid3d).radii[0];
+        let near = wall
+            .iter()
+            .filter(|w| pos.iter().any(|p| (0..3).map(|k| (p[k] - w[k]).powi(2)).sum::<f32>() <= r0 * r0))
+            .count();
+        assert!(near > 0 && near < wall.len() / 2, "{near} of {} walls near the fluid", wall.len());
+        for variant in [Variant::Ascc, Variant::Nosym] {
+            let mut cfg = NetworkConfig::preset(Preset::Liquid3d);
+            cfg.variant = variant;
+            let mut net = Network::init_seeded(&cfg, &ad, 8);
+            let run = |net: &Network| {
+                let input = StepInput {
+                    pos_star: &pos,
+                    vel_star: tensor_points(&vel, &ad),
+                    boundary: &wall,
+                    normals: &normals,
+                    gravity: net.config.gravity,
+                };
+                let dx = net.correction(&input, &mut StepGraph::new(&ad)).unwrap().correction;
+                let grads = (dx.clone() * dx.clone()).sum().backward();
+                let h = net.hier.as_ref().unwrap();
+                let g = |p: &Param<Tensor<5>>| crate::testing::values(p.grad(&grads).unwrap());
+                let out =
+                    h.ascc.as_ref().map_or_else(|| g(&h.out_conv.as_ref().unwrap().kernel), |a| g(&a.half_kernel));
+                let last = g(&h.convs.last().unwrap().kernel);
+                [crate::testing::values(dx.inner()), out, last, g(&h.fluid_conv.kernel), g(&h.obs_conv.kernel)]
+            };
+            net.skips = Skips { unused_rows: false, ..Skips::default() };
+            let full = run(&net);
+            net.skips = Skips::default();
+            let skipped = run(&net);
+            for (k, (a, b)) in full.iter().zip(&skipped).enumerate() {
+                let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                assert!(scale > 0.0, "{variant:?} part {k}: all zero");
+                let err = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+                assert!(err <= 1e-6 * scale, "{variant:?} part {k}: differs by {err} (scale {scale})");
+            }
+        }
+    }
+
     /// The seed alone fixes the weights: draws from the device's generator between
     /// initialisation and first use (another thread's, say) change nothing, for both network
     /// families (their denses are Burn `Linear`s, which draw lazily unless made to draw).
@@ -395,8 +446,13 @@ mod tests {
         let net = Network::init(&NetworkConfig::preset(Preset::Liquid3d), &d);
         let (a, lists) = correction(&net, &pos, &vel, &wall, &normals);
         // One list per (data set, query set, radius): input stage 2, hierarchy 3×3 level pairs,
-        // ASCC 1; the loss's neighbour count reuses the input stage's list.
-        assert_eq!(lists, 12);
+        // ASCC 1; the loss's neighbour count reuses the input stage's list. The unused-rows
+        // skip adds the last layer's 3 lists onto the level-0 rows near the fluid (cut from
+        // the hierarchy's) and moves the ASCC onto those rows.
+        assert_eq!(lists, 15);
+        let mut full = net.clone();
+        full.skips.unused_rows = false;
+        assert_eq!(correction(&full, &pos, &vel, &wall, &normals).1, 12);
         let shift = [0.5f32, -0.25, 1.0];
         let mv =
             |p: &[Point]| p.iter().map(|q| [q[0] + shift[0], q[1] + shift[1], q[2] + shift[2]]).collect::<Vec<_>>();

@@ -12,18 +12,22 @@ pub struct Skips {
     pub identity_rotation: bool,
     /// Axes on which every point agrees (1D/2D scenes) are left out of the neighbour search.
     pub flat_axes: bool,
+    /// Level-0 rows no output reads: the output layer reads level 0 within its radius r0 of
+    /// the fluid, so the last hierarchical layer's level 0 and the output layer run on the
+    /// fluid and the boundary particles within r0 of it only (the far walls drop out).
+    pub unused_rows: bool,
 }
 
 impl Default for Skips {
     fn default() -> Self {
-        Skips { empty_boundary: true, identity_rotation: true, flat_axes: true }
+        Skips { empty_boundary: true, identity_rotation: true, flat_axes: true, unused_rows: true }
     }
 }
 
 impl Skips {
     /// Every skip off: the full work on every scene.
     pub fn none() -> Self {
-        Skips { empty_boundary: false, identity_rotation: false, flat_axes: false }
+        Skips { empty_boundary: false, identity_rotation: false, flat_axes: false, unused_rows: false }
     }
 
     /// Each skip alone turned off, with its name.
@@ -32,6 +36,7 @@ impl Skips {
             ("empty-boundary", Skips { empty_boundary: false, ..Skips::default() }),
             ("identity-rotation", Skips { identity_rotation: false, ..Skips::default() }),
             ("flat-axes", Skips { flat_axes: false, ..Skips::default() }),
+            ("unused-rows", Skips { unused_rows: false, ..Skips::default() }),
         ]
     }
 }
