@@ -10,7 +10,8 @@
 //! of a box twice its size (2 layers of wall particles), as `dmcf generate` builds it
 //! (`configs/data/block3d.toml`). Each step reports the neighbour search, the stencils (per-query
 //! window sums), the network's layers (the fused kernels, taps computed inside) and the
-//! integration; the peak resident memory (`VmHWM`) is read at the end. With `--chunk ROWS` the
+//! integration; the peak resident memory (`VmHWM`) is read at the end, and the step's
+//! multiply-adds against the rate this process's GEMM reaches (the floor no kernel beats). With `--chunk ROWS` the
 //! stencils are evaluated `ROWS` queries at a time (edges searched inside each layer and
 //! dropped: bounded memory; the search then counts as layer time). The network is the one
 //! trained on ~1-10k-particle scenes: a 1M block is ~1000× its training size.
@@ -64,6 +65,26 @@ fn peak_rss() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
+/// Multiply-adds per second of `[8192, 2048] × [2048, 32]` matmuls on `dev`, one per rayon
+/// thread at once (best of 5): the rate all of the step's threads reach together.
+fn gemm_macs_per_second(dev: &burn::tensor::Device) -> f64 {
+    use burn::tensor::{Distribution, Tensor};
+    use rayon::prelude::*;
+    let (m, k, n) = (8192, 2048, 32);
+    let threads = rayon::current_num_threads();
+    let a = Tensor::<2>::random([m, k], Distribution::Default, dev);
+    let b = Tensor::<2>::random([k, n], Distribution::Default, dev);
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t = Instant::now();
+        (0..threads).into_par_iter().for_each(|_| {
+            let _ = a.clone().matmul(b.clone()).into_data();
+        });
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    (threads * m * k * n) as f64 / best
+}
+
 fn f32s(v: &[[f64; 3]]) -> Vec<[f32; 3]> {
     v.iter().map(|p| p.map(|c| c as f32)).collect()
 }
@@ -101,10 +122,12 @@ fn main() -> anyhow::Result<()> {
     let mut max_speed = 0.0f32;
     let mut last = pos.clone();
     let mut levels = (Vec::new(), 0);
+    let mut work = dmcf_core::network::work::Work::default();
     let times = rollout(&net, &scene, &pos, &vel, args.steps, &dev, |_, p, v, out| {
         max_speed = v.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(max_speed, f32::max);
         last = p.to_vec();
         levels = (out.level_counts.clone(), out.levels_used);
+        work = out.work;
     })?;
     // The dropped levels' effect on one step: positions after one step with and without them.
     let drop_effect = if args.min_level_points > 0 {
@@ -142,6 +165,10 @@ fn main() -> anyhow::Result<()> {
         (med(&|t| t.search), med(&|t| t.stencils), med(&|t| t.integrate), med(&|t| t.network()));
     let step = totals[totals.len() / 2];
     let rss = peak_rss() as f64 / (1u64 << 30) as f64;
+    // The floor: the step's multiply-adds at the rate this process's GEMM reaches on a product
+    // of a conv's shape ([rows, K·Cin] × [K·Cin, Cout]: 64 cells × 32 in, 32 out).
+    let gemm_rate = gemm_macs_per_second(&dev);
+    let floor = work.macs() as f64 / gemm_rate;
     if args.json {
         println!(
             "{}",
@@ -154,6 +181,8 @@ fn main() -> anyhow::Result<()> {
                 "max_speed": max_speed, "escaped": escaped, "max_density_deviation": density_dev,
                 "level_counts": levels.0, "levels_used": levels.1, "min_level_points": args.min_level_points,
                 "drop_step_distance_m": drop_effect.map(|d| d.0), "step_distance_m": drop_effect.map(|d| d.1),
+                "edges": work.edges, "gemm_macs": work.gemm_macs, "edge_macs": work.edge_macs,
+                "gemm_macs_per_s": gemm_rate, "mac_floor_s": floor,
             })
         );
     } else {
@@ -171,6 +200,17 @@ fn main() -> anyhow::Result<()> {
             args.steps
         );
         println!("levels {:?}, {} used (min_level_points {})", levels.0, levels.1, args.min_level_points);
+        println!(
+            "work per step: {:.1} M edges, {:.2} G multiply-adds (GEMM {:.2} G + per-edge {:.2} G{}); this process's GEMM: {:.1} G MAC/s → floor {floor:.2} s, layers at {:.1} G MAC/s ({:.0} % of the GEMM rate)",
+            work.edges as f64 / 1e6,
+            work.macs() as f64 / 1e9,
+            work.gemm_macs as f64 / 1e9,
+            work.edge_macs as f64 / 1e9,
+            if args.chunk > 0 { "; chunked edges not counted" } else { "" },
+            gemm_rate / 1e9,
+            work.macs() as f64 / network / 1e9,
+            100.0 * work.macs() as f64 / network / gemm_rate
+        );
         if let Some((d, step)) = drop_effect {
             println!(
                 "one step from frame 0 with the dropped levels vs with all: positions {d:.3e} m apart on average (the step itself moves them {step:.3e} m)"

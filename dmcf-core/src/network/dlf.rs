@@ -13,6 +13,7 @@ use crate::graph::StepGraph;
 use crate::network::config::NetworkConfig;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
 use crate::network::skips::Skips;
+use crate::network::work::Work;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
 
 /// The DLF network's layers.
@@ -68,12 +69,15 @@ impl DlfNet {
         let boundary = graph.add_set(input.boundary.to_vec());
         let feats = with_ones(input.vel_star.clone());
 
+        let mut work = Work::default();
         let st_fluid = graph.cconv(&self.conv0_fluid.config, fluid, fluid)?;
+        work.cconv(&self.conv0_fluid.config, &st_fluid, n);
         let obstacle = if input.boundary.is_empty() && skips.empty_boundary {
             // A sum over no neighbours: the bias alone.
             bias_rows(&self.conv0_obstacle, n, &device)
         } else {
             let st_box = graph.cconv(&self.conv0_obstacle.config, boundary, fluid)?;
+            work.cconv(&self.conv0_obstacle.config, &st_box, n);
             let bf = boundary_feature_tensor(cfg, input.normals, &device);
             self.conv0_obstacle.forward(bf, &st_box)
         };
@@ -84,6 +88,7 @@ impl DlfNet {
         for (conv, dense) in self.convs.iter().zip(&self.denses) {
             let x = burn::tensor::activation::relu(prev.clone());
             let st = graph.cconv(&conv.config, fluid, fluid)?;
+            work.cconv(&conv.config, &st, n);
             let mut out = conv.forward(x.clone(), &st) + dense.forward(x);
             if out.dims()[1] == prev.dims()[1] {
                 out = out + prev;
@@ -99,6 +104,7 @@ impl DlfNet {
             levels_used: 1,
             boundary_kept: input.boundary.len(),
             timings: graph.timings,
+            work,
         })
     }
 }

@@ -21,6 +21,7 @@ use crate::network::dlf::bias_rows;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
 use crate::network::rotation::{rotate_points, rotate_tensor, rotation_to_minus_y};
 use crate::network::skips::Skips;
+use crate::network::work::Work;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
 use crate::voxel::{voxel_sample, VoxelGrid};
 
@@ -195,8 +196,10 @@ impl HierNet {
             let g = Tensor::<1>::from_floats(gravity, &device).unsqueeze::<2>().expand([n as i64, -1]);
             ff = Tensor::cat(vec![ff, g], 1);
         }
+        let mut work = Work::default();
         let st = graph.cconv(&self.fluid_conv.config, fluid_set, levels[0])?;
         let c_fluid = self.fluid_conv.forward(ff.clone(), &st);
+        work.cconv(&self.fluid_conv.config, &st, n_all);
         let d_fluid = self.fluid_dense.forward(ff);
         let (c_obs, dense) = if kept.is_empty() && skips.empty_boundary {
             (bias_rows(&self.obs_conv, n_all, &device), d_fluid)
@@ -204,6 +207,7 @@ impl HierNet {
             let bf = boundary_feature_tensor(cfg, &normals, &device);
             let st = graph.cconv(&self.obs_conv.config, bnd_set, levels[0])?;
             let c_obs = self.obs_conv.forward(bf.clone(), &st);
+            work.cconv(&self.obs_conv.config, &st, n_all);
             // A dense over no rows adds no rows (and Burn's matmul rejects empty operands).
             let dense =
                 if kept.is_empty() { d_fluid } else { Tensor::cat(vec![d_fluid, self.obs_dense.forward(bf)], 0) };
@@ -216,11 +220,14 @@ impl HierNet {
         let counts = graph.counts(fluid_set, levels[0], cfg.radii[0], false)?;
         // The output layer reads level 0 only within its radius r0 of the fluid: the last
         // hierarchical layer and the output layer run on those rows (fluid first, then the
-        // walls near it, in level-0 order, so every sum keeps its order).
+        // walls near it, in level-0 order, so every sum keeps its order; see Skips::unused_rows).
         let last = cfg.channels.len() - 1;
         let near: Option<(usize, Tensor<1, Int>)> = if skips.unused_rows && last >= 1 {
             let rows: Vec<u32> = (0..n_all).filter(|&i| i < n || counts[i] > 0).map(|i| i as u32).collect();
-            (rows.len() < n_all).then(|| {
+            // Only where it drops a quarter of level 0 or more: the cut lists are copies of
+            // the kept rows' edges (memory and a copy pass), worth it when the far rows'
+            // convolutions they replace are a real share (a 100k block in its box keeps 92 %).
+            (4 * rows.len() <= 3 * n_all).then(|| {
                 let idx = Tensor::from_data(
                     TensorData::new(rows.iter().map(|&i| i as i64).collect::<Vec<_>>(), [rows.len()]),
                     &device,
@@ -249,6 +256,7 @@ impl HierNet {
                     let conv = &self.convs[k];
                     let st = graph.cconv(&conv.config, levels[in_level], queries)?;
                     let mut y = conv.forward(x.clone(), &st);
+                    work.cconv(&conv.config, &st, graph.set(queries).len());
                     if in_level == out_level {
                         let d = dslots.iter().position(|&s| s == (layer, out_level)).expect("dense exists");
                         y = y + self.denses[d].forward(on_rows(x));
@@ -272,10 +280,12 @@ impl HierNet {
         let out = match (&self.ascc, &self.out_conv) {
             (Some(a), _) => {
                 let st = graph.ascc(&a.config, out_set)?;
+                work.ascc(&a.config, &st, graph.set(out_set).len());
                 a.forward(x, &st)
             }
             (None, Some(c)) => {
                 let st = graph.cconv(&c.config, out_set, out_set)?;
+                work.cconv(&c.config, &st, graph.set(out_set).len());
                 c.forward(x, &st)
             }
             (None, None) => unreachable!("a hierarchical network has an output layer"),
@@ -293,6 +303,7 @@ impl HierNet {
             levels_used: used,
             boundary_kept: kept.len(),
             timings: graph.timings,
+            work,
         })
     }
 }

@@ -34,6 +34,8 @@ pub struct StepOutput {
     /// Boundary particles kept by the boundary filter.
     pub boundary_kept: usize,
     pub timings: GraphTimings,
+    /// Edges and multiply-adds of the step's convolutions.
+    pub work: crate::network::work::Work,
 }
 
 /// Why a network step failed.

@@ -9,6 +9,7 @@ pub mod import;
 pub mod input;
 pub mod rotation;
 pub mod skips;
+pub mod work;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -250,7 +251,8 @@ mod tests {
             .iter()
             .filter(|w| pos.iter().any(|p| (0..3).map(|k| (p[k] - w[k]).powi(2)).sum::<f32>() <= r0 * r0))
             .count();
-        assert!(near > 0 && near < wall.len() / 2, "{near} of {} walls near the fluid", wall.len());
+        // The skip engages where it drops a quarter of level 0 or more.
+        assert!(near > 0 && 4 * (pos.len() + near) <= 3 * (pos.len() + wall.len()), "{near} walls near the fluid");
         for variant in [Variant::Ascc, Variant::Nosym] {
             let mut cfg = NetworkConfig::preset(Preset::Liquid3d);
             cfg.variant = variant;
@@ -263,7 +265,10 @@ mod tests {
                     normals: &normals,
                     gravity: net.config.gravity,
                 };
-                let dx = net.correction(&input, &mut StepGraph::new(&ad)).unwrap().correction;
+                let mut graph = StepGraph::new(&ad);
+                let dx = net.correction(&input, &mut graph).unwrap().correction;
+                // 12 lists, and with the skip the last layer's 3 onto the rows near the fluid.
+                assert_eq!(graph.num_lists(), if net.skips.unused_rows { 15 } else { 12 });
                 let grads = (dx.clone() * dx.clone()).sum().backward();
                 let h = net.hier.as_ref().unwrap();
                 let g = |p: &Param<Tensor<5>>| crate::testing::values(p.grad(&grads).unwrap());
@@ -283,6 +288,37 @@ mod tests {
                 assert!(err <= 1e-6 * scale, "{variant:?} part {k}: differs by {err} (scale {scale})");
             }
         }
+    }
+
+    /// The step's work tally is the convolutions' own arithmetic: for DLF on a wall-free blob,
+    /// every conv's edges (its own search) and rows · K · Cin · Cout, summed.
+    #[test]
+    fn work_counts_every_convolution() {
+        let d = dev();
+        let (pos, vel) = blob(120, 41);
+        let net = Network::init_seeded(&NetworkConfig::preset(Preset::Dlf), &d, 2);
+        let input = StepInput {
+            pos_star: &pos,
+            vel_star: tensor_points(&vel, &d),
+            boundary: &[],
+            normals: &[],
+            gravity: [0.0; 3],
+        };
+        let work = net.correction(&input, &mut StepGraph::new(&d)).unwrap().work;
+        let dlf = net.dlf.as_ref().unwrap();
+        let (mut edges, mut gemm, mut edge_macs) = (0u64, 0u64, 0u64);
+        for c in std::iter::once(&dlf.conv0_fluid).chain(&dlf.convs) {
+            let c = &c.config;
+            let e =
+                crate::neighbors::fixed_radius_search(&pos, &pos, c.radius, c.ignore_query_point).unwrap().num_edges();
+            let cells: usize = c.kernel_size.iter().product();
+            edges += e as u64;
+            gemm += (pos.len() * cells * c.in_channels * c.out_channels) as u64;
+            edge_macs += (e * 8 * c.in_channels.min(c.out_channels)) as u64;
+        }
+        assert!(edges > 0);
+        assert_eq!(work, work::Work { edges, gemm_macs: gemm, edge_macs });
+        assert_eq!(work.macs(), gemm + edge_macs);
     }
 
     /// The seed alone fixes the weights: draws from the device's generator between
@@ -446,13 +482,10 @@ mod tests {
         let net = Network::init(&NetworkConfig::preset(Preset::Liquid3d), &d);
         let (a, lists) = correction(&net, &pos, &vel, &wall, &normals);
         // One list per (data set, query set, radius): input stage 2, hierarchy 3×3 level pairs,
-        // ASCC 1; the loss's neighbour count reuses the input stage's list. The unused-rows
-        // skip adds the last layer's 3 lists onto the level-0 rows near the fluid (cut from
-        // the hierarchy's) and moves the ASCC onto those rows.
-        assert_eq!(lists, 15);
-        let mut full = net.clone();
-        full.skips.unused_rows = false;
-        assert_eq!(correction(&full, &pos, &vel, &wall, &normals).1, 12);
+        // ASCC 1; the loss's neighbour count reuses the input stage's list. (The unused-rows
+        // skip, which would add 3 cut lists, leaves this scene alone: most of its walls lie
+        // within r0 of the fluid.)
+        assert_eq!(lists, 12);
         let shift = [0.5f32, -0.25, 1.0];
         let mv =
             |p: &[Point]| p.iter().map(|q| [q[0] + shift[0], q[1] + shift[1], q[2] + shift[2]]).collect::<Vec<_>>();

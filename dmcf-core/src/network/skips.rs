@@ -14,7 +14,8 @@ pub struct Skips {
     pub flat_axes: bool,
     /// Level-0 rows no output reads: the output layer reads level 0 within its radius r0 of
     /// the fluid, so the last hierarchical layer's level 0 and the output layer run on the
-    /// fluid and the boundary particles within r0 of it only (the far walls drop out).
+    /// fluid and the boundary particles within r0 of it only (the far walls drop out), when
+    /// that drops at least a quarter of level 0.
     pub unused_rows: bool,
 }
 
