@@ -534,7 +534,8 @@ pub struct DeviceStencil {
     chunk_elements: usize,
 }
 
-fn int_tensor(v: &[u32], device: &Device) -> Tensor<1, Int> {
+/// A `[len]` Int tensor of `v` (row indices for `select`/`gather`).
+pub(crate) fn int_tensor(v: &[u32], device: &Device) -> Tensor<1, Int> {
     let data: Vec<i64> = v.iter().map(|&x| x as i64).collect();
     Tensor::from_data(TensorData::new(data, [v.len()]), device)
 }

@@ -23,6 +23,7 @@ use crate::network::rotation::{rotate_points, rotate_tensor, rotation_to_minus_y
 use crate::network::skips::Skips;
 use crate::network::work::Work;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
+use crate::stencil::int_tensor;
 use crate::voxel::{voxel_sample, VoxelGrid};
 
 /// One hidden CConv: hierarchical layer (1-based), output level, input level.
@@ -228,10 +229,7 @@ impl HierNet {
             // the kept rows' edges (memory and a copy pass), worth it when the far rows'
             // convolutions they replace are a real share (a 100k block in its box keeps 92 %).
             (4 * rows.len() <= 3 * n_all).then(|| {
-                let idx = Tensor::from_data(
-                    TensorData::new(rows.iter().map(|&i| i as i64).collect::<Vec<_>>(), [rows.len()]),
-                    &device,
-                );
+                let idx = int_tensor(&rows, &device);
                 (graph.add_subset(levels[0], rows), idx)
             })
         } else {
