@@ -16,7 +16,7 @@ use serde::Serialize;
 use crate::checkpoint;
 use crate::config::{TrainConfig, WeightsFormat};
 use crate::dataset::{read_split, SceneData};
-use crate::picture::{scatter, PRED, TRUTH, WALL};
+use crate::picture::{scatter_framed, PRED, TRUTH, WALL};
 
 /// The inference device of `[train] backend` (an error naming the config when that backend
 /// is not compiled in).
@@ -195,7 +195,9 @@ pub fn evaluate_with(
         let c = compare(&pred, &sd.frames[..=steps], &opt).map_err(anyhow::Error::msg)?;
         let png = out_dir.join(format!("{}.png", sd.name().trim_end_matches(".msgpack.zst")));
         let last = pred.last().expect("frame 0 at least");
-        scatter(&png, &[(&sd.scene.boundary, WALL), (&sd.frames[steps].pos, TRUTH), (&last.pos, PRED)], 512)?;
+        let (wall, truth) = (&sd.scene.boundary[..], &sd.frames[steps].pos[..]);
+        let scene = [wall, &sd.frames[0].pos[..], truth];
+        scatter_framed(&png, &scene, &[(wall, WALL), (truth, TRUTH), (&last.pos, PRED)], 512)?;
         let one = one_step.map(|f| f(sd, steps)).transpose()?;
         out.push(SceneEval { scene: sd.name(), frames: steps, seconds_per_step: sps, mean: c.mean, one_step: one });
     }
@@ -263,8 +265,11 @@ pub fn rollout_scene(
         dmcf_data::vtk::write_vtp_series(&pred, out, &stem, None)?;
     }
     if png {
+        // Every frame in the same frame (the scene's walls and initial fluid), so they animate.
+        let scene = [&sd.scene.boundary[..], &sd.frames[0].pos[..]];
         for (k, f) in pred.iter().enumerate() {
-            scatter(&out.join(format!("{stem}_{k:05}.png")), &[(&sd.scene.boundary, WALL), (&f.pos, PRED)], 512)?;
+            let layers = [(&sd.scene.boundary[..], WALL), (&f.pos[..], PRED)];
+            scatter_framed(&out.join(format!("{stem}_{k:05}.png")), &scene, &layers, 512)?;
         }
     }
     println!("{}: {steps} steps, {:.4} s per step → {}", sd.name(), sps, file.display());

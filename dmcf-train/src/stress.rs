@@ -22,7 +22,7 @@ use serde::Serialize;
 use crate::config::TrainConfig;
 use crate::dataset::{split_files, SceneData};
 use crate::eval::load_network;
-use crate::picture::{scatter, PRED, TRUTH, WALL};
+use crate::picture::{scatter_framed, PRED, TRUTH, WALL};
 
 /// Options of `dmcf stress`.
 #[derive(clap::Args, Debug)]
@@ -454,7 +454,9 @@ fn run_case(
     }
     if let Some(png) = picture {
         if !c.pos.is_empty() {
-            let _ = scatter(png, &[(&c.scene.boundary, WALL), (&c.pos, TRUTH), (&last, PRED)], 512);
+            // Framed on the case's scene, so escaped particles show as red marks on the edge.
+            let (wall, start) = (&c.scene.boundary[..], &c.pos[..]);
+            let _ = scatter_framed(png, &[wall, start], &[(wall, WALL), (start, TRUTH), (&last[..], PRED)], 512);
         }
     }
     rep
