@@ -64,9 +64,10 @@ pub fn scatter_framed(path: &Path, frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3]
     for (pts, colour) in layers {
         for p in pts.iter() {
             let Some(((px, py), outside)) = frame.pixel(p, size) else { continue };
-            let colour = if outside { OUTSIDE } else { *colour };
-            for dx in -1i32..=1 {
-                for dy in -1i32..=1 {
+            // Escapees get a larger mark: a few of them must be visible beside a full box.
+            let (colour, r) = if outside { (OUTSIDE, 2i32) } else { (*colour, 1) };
+            for dx in -r..=r {
+                for dy in -r..=r {
                     let (x, y) = (px + dx, py + dy);
                     if x >= 0 && y >= 0 && (x as u32) < size && (y as u32) < size {
                         img.put_pixel(x as u32, y as u32, Rgb(colour));
