@@ -82,12 +82,6 @@ pub fn scatter_framed(path: &Path, frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3]
     Ok(())
 }
 
-/// Draws the layers into a `size`² image fitted to their joint x–y bbox.
-pub fn scatter(path: &Path, layers: &[(&[P3], [u8; 3])], size: u32) -> Result<()> {
-    let all: Vec<&[P3]> = layers.iter().map(|(p, _)| *p).collect();
-    scatter_framed(path, &all, layers, size)
-}
-
 pub const PRED: [u8; 3] = [30, 90, 220];
 pub const TRUTH: [u8; 3] = [170, 170, 170];
 pub const WALL: [u8; 3] = [0, 0, 0];
@@ -127,7 +121,7 @@ mod tests {
         assert!(w >= 58, "walls span {w} of 64 columns");
         // Fitted to every point instead, the same walls shrink to a few pixels and nothing is red.
         let fitted = dir.join("fitted.png");
-        scatter(&fitted, &[(&walls, WALL), (&fluid, PRED)], 64).unwrap();
+        scatter_framed(&fitted, &[&walls, &fluid], &[(&walls, WALL), (&fluid, PRED)], 64).unwrap();
         let img = image::open(&fitted).unwrap().to_rgb8();
         let w = width(&img, WALL);
         assert!(w <= 4, "walls span {w} columns when fitted to the escapee");
