@@ -171,7 +171,7 @@ pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, Gene
         dims: family.dims(),
         dt: family.frame_dt(),
         particle_radius: family.particle_radius(),
-        gravity_mode: if matches!(family, Family::Obstacles2d(_)) { "varied" } else { "fixed" }.into(),
+        gravity_mode: if family.varies_gravity() { "varied" } else { "fixed" }.into(),
         seed: cfg.dataset.seed,
         config: cfg.clone(),
     };

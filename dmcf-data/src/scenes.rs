@@ -141,9 +141,21 @@ pub struct Liquid3d {
     /// family; tile (0, 0) always draws exactly its bodies.
     #[serde(default = "l3_tiles")]
     pub tiles: [usize; 2],
+    /// Largest tilt of gravity away from −y, degrees, about a horizontal axis drawn uniformly
+    /// per scene (0, the default: straight down, as in Liquid3d).
+    #[serde(default = "zero")]
+    pub max_gravity_angle: f64,
+    /// Gravity magnitude range, m/s² (default 9.81 for both: fixed gravity).
+    #[serde(default = "l3_g")]
+    pub min_gravity: f64,
+    #[serde(default = "l3_g")]
+    pub max_gravity: f64,
 }
 fn l3_tiles() -> [usize; 2] {
     [1, 1]
+}
+fn l3_g() -> f64 {
+    9.81
 }
 fn l3_radius() -> f64 {
     0.025
@@ -247,6 +259,17 @@ impl Family {
                 if c.tiles.contains(&0) {
                     return Err(bad("liquid3d", "tiles", format!("must be at least [1, 1], got {:?}", c.tiles)));
                 }
+                // Zero gravity is a valid scene here (the stress suite's gravity ×0).
+                if !(c.min_gravity >= 0.0 && c.min_gravity.is_finite()) {
+                    return Err(bad("liquid3d", "min_gravity", format!("must be ≥ 0, got {}", c.min_gravity)));
+                }
+                ordered("liquid3d", "min_gravity", c.min_gravity, "max_gravity", c.max_gravity)?;
+                if !c.max_gravity.is_finite() {
+                    return Err(bad("liquid3d", "max_gravity", format!("must be finite, got {}", c.max_gravity)));
+                }
+                if !(0.0..=180.0).contains(&c.max_gravity_angle) {
+                    return Err(bad("liquid3d", "max_gravity_angle", "must be within 0..=180 degrees"));
+                }
                 Ok(())
             }
             Family::Block3d(c) => {
@@ -259,6 +282,15 @@ impl Family {
                 }
                 Ok(())
             }
+        }
+    }
+
+    /// Whether gravity differs between the family's scenes (drawn per scene from a range).
+    pub fn varies_gravity(&self) -> bool {
+        match self {
+            Family::Obstacles2d(c) => c.max_gravity_angle > 0.0 || c.min_gravity != c.max_gravity,
+            Family::Liquid3d(c) => c.max_gravity_angle > 0.0 || c.min_gravity != c.max_gravity,
+            Family::Column1d(_) | Family::Droplets2d(_) | Family::Block3d(_) => false,
         }
     }
 
@@ -432,6 +464,13 @@ impl Family {
                         }
                     }
                 }
+                // Drawn after the bodies, so a range leaves the geometry of a fixed-gravity
+                // dataset with the same seed unchanged; the default draws nothing.
+                if c.max_gravity_angle > 0.0 || c.min_gravity != c.max_gravity {
+                    solver.gravity = gravity_3d(&mut rng, c.min_gravity, c.max_gravity, c.max_gravity_angle);
+                } else {
+                    solver.gravity = [0.0, -c.min_gravity, 0.0];
+                }
                 SceneInit { solver, pos, vel, boundary, boundary_normals, frame_dt }
             }
             Family::Block3d(c) => {
@@ -456,6 +495,15 @@ impl Family {
             }
         }
     }
+}
+
+/// A gravity vector of magnitude in `[g_min, g_max]` m/s², tilted from −y by up to
+/// `max_angle` degrees about a horizontal axis of uniform azimuth.
+fn gravity_3d(rng: &mut ChaCha8Rng, g_min: f64, g_max: f64, max_angle: f64) -> [f64; 3] {
+    let g = rng.gen_range(g_min..=g_max);
+    let tilt = rng.gen_range(0.0..=max_angle).to_radians();
+    let azimuth = rng.gen_range(0.0..std::f64::consts::TAU);
+    [g * tilt.sin() * azimuth.cos(), -g * tilt.cos(), g * tilt.sin() * azimuth.sin()]
 }
 
 /// A random star-shaped polygon around `centre` (vertices counter-clockwise, radii in
@@ -562,8 +610,42 @@ mod tests {
                 assert!((0..3).any(|k| (p[k] - q[k]).abs() >= 0.75 * d), "{p:?} {q:?}");
             }
         }
+        assert_eq!(a.solver.gravity, [0.0, -9.81, 0.0]);
         let zero = toml::from_str::<Liquid3d>("tiles = [0, 2]").unwrap();
         let err = Family::Liquid3d(zero).validate().unwrap_err().to_string();
         assert!(err.contains("tiles"), "{err}");
+    }
+
+    #[test]
+    fn liquid3d_gravity_range_keeps_the_geometry_and_stays_in_range() {
+        let fixed: Liquid3d = toml::from_str("box_size = [0.4, 0.5, 0.4]").unwrap();
+        let wide = Liquid3d { min_gravity: 0.0, max_gravity: 30.0, max_gravity_angle: 90.0, ..fixed.clone() };
+        let mut tilts = Vec::new();
+        for i in 0..40 {
+            let (a, b) = (Family::Liquid3d(fixed.clone()).scene(3, i), Family::Liquid3d(wide.clone()).scene(3, i));
+            assert_eq!(a.pos, b.pos);
+            assert_eq!(a.vel, b.vel);
+            assert_eq!(a.solver.gravity, [0.0, -9.81, 0.0]);
+            let g = b.solver.gravity;
+            let m = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+            assert!((0.0..=30.0 + 1e-9).contains(&m), "{g:?}");
+            // Never above the horizontal: the tilt is at most 90°.
+            assert!(g[1] <= 1e-12, "{g:?}");
+            if m > 1e-9 {
+                tilts.push((-g[1] / m).acos().to_degrees());
+            }
+        }
+        assert!(Family::Liquid3d(wide).varies_gravity() && !Family::Liquid3d(fixed).varies_gravity());
+        // The draw spreads over the range (not all straight down, not all sideways).
+        let (lo, hi) = tilts.iter().fold((f64::MAX, f64::MIN), |(l, h), &t| (l.min(t), h.max(t)));
+        assert!(lo < 20.0 && hi > 70.0, "tilts {lo}..{hi}");
+        for (key, text) in [
+            ("min_gravity", "min_gravity = -1.0"),
+            ("min_gravity", "min_gravity = 20.0\nmax_gravity = 10.0"),
+            ("max_gravity_angle", "max_gravity_angle = 200.0"),
+        ] {
+            let err = Family::Liquid3d(toml::from_str(text).unwrap()).validate().unwrap_err();
+            assert!(err.contains(key), "{text}: {err}");
+        }
     }
 }
