@@ -263,10 +263,10 @@ impl Family {
                 if !(c.min_gravity >= 0.0 && c.min_gravity.is_finite()) {
                     return Err(bad("liquid3d", "min_gravity", format!("must be ≥ 0, got {}", c.min_gravity)));
                 }
-                ordered("liquid3d", "min_gravity", c.min_gravity, "max_gravity", c.max_gravity)?;
                 if !c.max_gravity.is_finite() {
                     return Err(bad("liquid3d", "max_gravity", format!("must be finite, got {}", c.max_gravity)));
                 }
+                ordered("liquid3d", "min_gravity", c.min_gravity, "max_gravity", c.max_gravity)?;
                 if !(0.0..=180.0).contains(&c.max_gravity_angle) {
                     return Err(bad("liquid3d", "max_gravity_angle", "must be within 0..=180 degrees"));
                 }
@@ -466,7 +466,7 @@ impl Family {
                 }
                 // Drawn after the bodies, so a range leaves the geometry of a fixed-gravity
                 // dataset with the same seed unchanged; the default draws nothing.
-                if c.max_gravity_angle > 0.0 || c.min_gravity != c.max_gravity {
+                if self.varies_gravity() {
                     solver.gravity = gravity_3d(&mut rng, c.min_gravity, c.max_gravity, c.max_gravity_angle);
                 } else {
                     solver.gravity = [0.0, -c.min_gravity, 0.0];
@@ -643,6 +643,7 @@ mod tests {
             ("min_gravity", "min_gravity = -1.0"),
             ("min_gravity", "min_gravity = 20.0\nmax_gravity = 10.0"),
             ("max_gravity_angle", "max_gravity_angle = 200.0"),
+            ("max_gravity", "max_gravity = nan"),
         ] {
             let err = Family::Liquid3d(toml::from_str(text).unwrap()).validate().unwrap_err();
             assert!(err.contains(key), "{text}: {err}");
