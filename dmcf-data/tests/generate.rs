@@ -92,3 +92,33 @@ fn every_family_runs() {
         assert!(!frames[0].pos.is_empty(), "{fam:?}");
     }
 }
+
+/// The manifest's gravity mode follows the config, and a drawn 3D gravity reaches the frames.
+#[test]
+fn gravity_mode_follows_the_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let mode = |text: &str, out: &str| -> (String, Option<[f32; 3]>) {
+        let cfg = GenerateConfig::from_file(&write_config(dir.path(), text)).unwrap();
+        generate(&cfg, false).unwrap();
+        let ds = dir.path().join(out);
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(ds.join("manifest.json")).unwrap()).unwrap();
+        let f = read_frames(&ds.join("train/sim_0000_00.msgpack.zst")).unwrap();
+        (m["gravity_mode"].as_str().unwrap().to_string(), f[0].grav)
+    };
+    let head = |out: &str| format!("[dataset]\nout = \"{out}\"\nframes = 2\nsplits = {{ train = 1 }}\n");
+    let l3 = "[liquid3d]\nbox_size = [0.2, 0.25, 0.2]\nmax_bodies = 1\n";
+    let (m, g) = mode(&format!("{}{l3}", head("fixed3d")), "fixed3d");
+    assert_eq!((m.as_str(), g), ("fixed", Some([0.0, -9.81, 0.0])));
+    let wide = format!("{}{l3}min_gravity = 20.0\nmax_gravity = 30.0\nmax_gravity_angle = 60.0\n", head("wide3d"));
+    let (m, g) = mode(&wide, "wide3d");
+    let g = g.unwrap();
+    let norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    assert_eq!(m, "varied");
+    assert!((20.0..=30.0).contains(&norm) && g[1] < 0.0 && (g[0] != 0.0 || g[2] != 0.0), "{g:?}");
+    // Obstacle scenes with one strength and no tilt are fixed-gravity data.
+    let o2 = "[obstacles2d]\nspacing = 0.02\nbox_size = 0.3\n\
+              max_gravity_angle = 0.0\nmin_gravity = 9.81\nmax_gravity = 9.81\n";
+    let (m, g) = mode(&format!("{}{o2}", head("fixed2d")), "fixed2d");
+    assert_eq!((m.as_str(), g.map(|g| g[1])), ("fixed", Some(-9.81)));
+}
