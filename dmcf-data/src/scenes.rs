@@ -209,6 +209,29 @@ fn positive(section: &str, key: &str, v: f64) -> Result<(), String> {
     }
 }
 
+fn non_negative(section: &str, key: &str, v: f64) -> Result<(), String> {
+    if v >= 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(section, key, format!("must be ≥ 0, got {v}")))
+    }
+}
+
+/// The gravity keys shared by the families that draw gravity per scene: the magnitude range
+/// in order and the tilt within 0..=180 degrees.
+fn gravity_range(section: &str, min: f64, max: f64, max_angle: f64) -> Result<(), String> {
+    ordered(section, "min_gravity", min, "max_gravity", max)?;
+    if !(0.0..=180.0).contains(&max_angle) {
+        return Err(bad(section, "max_gravity_angle", "must be within 0..=180 degrees"));
+    }
+    Ok(())
+}
+
+/// Whether a gravity range draws anything: a tilt or a magnitude interval.
+fn draws_gravity(min: f64, max: f64, max_angle: f64) -> bool {
+    max_angle > 0.0 || min != max
+}
+
 fn ordered(section: &str, lo_key: &str, lo: f64, hi_key: &str, hi: f64) -> Result<(), String> {
     if lo <= hi {
         Ok(())
@@ -233,54 +256,36 @@ impl Family {
                 positive("droplets2d", "spacing", c.spacing)?;
                 positive("droplets2d", "min_radius", c.min_radius)?;
                 ordered("droplets2d", "min_radius", c.min_radius, "max_radius", c.max_radius)?;
-                if !(c.speed >= 0.0 && c.speed.is_finite()) {
-                    return Err(bad("droplets2d", "speed", format!("must be ≥ 0, got {}", c.speed)));
-                }
-                Ok(())
+                non_negative("droplets2d", "speed", c.speed)
             }
             Family::Obstacles2d(c) => {
                 positive("obstacles2d", "spacing", c.spacing)?;
                 positive("obstacles2d", "box_size", c.box_size)?;
                 positive("obstacles2d", "min_gravity", c.min_gravity)?;
-                ordered("obstacles2d", "min_gravity", c.min_gravity, "max_gravity", c.max_gravity)?;
-                if !(0.0..=180.0).contains(&c.max_gravity_angle) {
-                    return Err(bad("obstacles2d", "max_gravity_angle", "must be within 0..=180 degrees"));
-                }
-                Ok(())
+                gravity_range("obstacles2d", c.min_gravity, c.max_gravity, c.max_gravity_angle)
             }
             Family::Liquid3d(c) => {
                 positive("liquid3d", "particle_radius", c.particle_radius)?;
                 for (a, &b) in c.box_size.iter().enumerate() {
                     positive("liquid3d", &format!("box_size[{a}]"), b)?;
                 }
-                if !(c.max_speed >= 0.0 && c.max_speed.is_finite()) {
-                    return Err(bad("liquid3d", "max_speed", format!("must be ≥ 0, got {}", c.max_speed)));
-                }
+                non_negative("liquid3d", "max_speed", c.max_speed)?;
                 if c.tiles.contains(&0) {
                     return Err(bad("liquid3d", "tiles", format!("must be at least [1, 1], got {:?}", c.tiles)));
                 }
                 // Zero gravity is a valid scene here (the stress suite's gravity ×0).
-                if !(c.min_gravity >= 0.0 && c.min_gravity.is_finite()) {
-                    return Err(bad("liquid3d", "min_gravity", format!("must be ≥ 0, got {}", c.min_gravity)));
-                }
+                non_negative("liquid3d", "min_gravity", c.min_gravity)?;
                 if !c.max_gravity.is_finite() {
                     return Err(bad("liquid3d", "max_gravity", format!("must be finite, got {}", c.max_gravity)));
                 }
-                ordered("liquid3d", "min_gravity", c.min_gravity, "max_gravity", c.max_gravity)?;
-                if !(0.0..=180.0).contains(&c.max_gravity_angle) {
-                    return Err(bad("liquid3d", "max_gravity_angle", "must be within 0..=180 degrees"));
-                }
-                Ok(())
+                gravity_range("liquid3d", c.min_gravity, c.max_gravity, c.max_gravity_angle)
             }
             Family::Block3d(c) => {
                 positive("block3d", "particle_radius", c.particle_radius)?;
                 if c.particles == 0 {
                     return Err(bad("block3d", "particles", "must be at least 1"));
                 }
-                if !(c.drop_height >= 0.0 && c.drop_height.is_finite()) {
-                    return Err(bad("block3d", "drop_height", format!("must be ≥ 0, got {}", c.drop_height)));
-                }
-                Ok(())
+                non_negative("block3d", "drop_height", c.drop_height)
             }
         }
     }
@@ -288,8 +293,8 @@ impl Family {
     /// Whether gravity differs between the family's scenes (drawn per scene from a range).
     pub fn varies_gravity(&self) -> bool {
         match self {
-            Family::Obstacles2d(c) => c.max_gravity_angle > 0.0 || c.min_gravity != c.max_gravity,
-            Family::Liquid3d(c) => c.max_gravity_angle > 0.0 || c.min_gravity != c.max_gravity,
+            Family::Obstacles2d(c) => draws_gravity(c.min_gravity, c.max_gravity, c.max_gravity_angle),
+            Family::Liquid3d(c) => draws_gravity(c.min_gravity, c.max_gravity, c.max_gravity_angle),
             Family::Column1d(_) | Family::Droplets2d(_) | Family::Block3d(_) => false,
         }
     }
