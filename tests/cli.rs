@@ -154,3 +154,32 @@ fn a_closed_output_pipe_is_not_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
     assert!(out.status.success() || out.status.signal() == Some(libc::SIGPIPE), "{:?}: {err}", out.status);
 }
+
+/// `dmcf eval` names its report and pictures by what it evaluated, so evaluating the SPH baseline or
+/// another dataset (`--set eval.dataset=…`) never overwrites the test report `dmcf train` wrote.
+#[test]
+fn eval_reports_do_not_overwrite_the_training_report() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    common::train_data::dataset(dir);
+    common::train_data::config(dir, "run", &[]);
+    let cfg = dir.join("run.toml");
+    let cfg = cfg.to_str().unwrap();
+    let (ok, out, err) = dmcf(&["train", cfg]);
+    assert!(ok, "{out}\n{err}");
+    let trained = std::fs::read(dir.join("run/eval.json")).unwrap();
+
+    let (ok, out, err) = dmcf(&["eval", cfg, "--baseline", "sph"]);
+    assert!(ok, "{out}\n{err}");
+    let sph: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("run/eval-sph-ds-test.json")).unwrap()).unwrap();
+    assert!(sph["split"] == "test" && sph["mean"]["mean_distance"].as_f64().is_some_and(|d| d.is_finite()), "{sph}");
+    assert!(dir.join("run/eval-sph-ds-test").is_dir(), "its pictures");
+
+    // The network on the validation split, as if on another dataset.
+    let (ok, out, err) = dmcf(&["eval", cfg, "--set", "eval.split=valid"]);
+    assert!(ok, "{out}\n{err}");
+    assert!(out.contains("eval-ds-valid.json"), "{out}");
+    assert!(dir.join("run/eval-ds-valid.json").is_file() && dir.join("run/eval-ds-valid").is_dir());
+    assert_eq!(std::fs::read(dir.join("run/eval.json")).unwrap(), trained, "the training's test report is untouched");
+}

@@ -1,6 +1,6 @@
 //! `dmcf train`, `dmcf eval`, `dmcf rollout`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use dmcf_data::generate::{generate, GenerateConfig};
@@ -32,7 +32,8 @@ pub struct EvalArgs {
     /// Checkpoint (default: the run's best.ckpt, or the config's [weights]).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Write the report as JSON here (default `<train.out>/eval.json`).
+    /// Write the report as JSON here (default `<train.out>/<name>.json`, pictures in
+    /// `<train.out>/<name>/`, with `<name>` from [`eval_output_name`]).
     #[arg(long)]
     pub json: Option<PathBuf>,
     #[arg(long = "set")]
@@ -123,32 +124,46 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// The name `dmcf eval` gives its outputs under `<train.out>`: `eval-[<baseline>-]<dataset>-<split>`
+/// (`.json` for the report, a directory for the pictures), `<dataset>` being the evaluated
+/// dataset directory's name. Named by what was evaluated, so that evaluating another dataset (the
+/// droplets) or the SPH baseline never overwrites the test report `dmcf train` writes
+/// (`eval.json`, `eval/`), nor one evaluation another.
+pub fn eval_output_name(dataset: &Path, split: &str, baseline: Option<&str>) -> String {
+    let data = dataset
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .filter(|n| !n.is_empty())
+        .unwrap_or_else(|| "dataset".to_string());
+    match baseline {
+        Some(b) => format!("eval-{b}-{data}-{split}"),
+        None => format!("eval-{data}-{split}"),
+    }
+}
+
 pub fn eval(args: &EvalArgs) -> Result<()> {
     let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
     ensure_eval_dataset(&cfg)?;
+    let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
+    let name = eval_output_name(&dataset, &cfg.eval.split, args.baseline.as_deref());
+    let pictures = cfg.train.out.join(&name);
     let report = match args.baseline.as_deref() {
         None => {
             let net = load_network(&cfg, args.checkpoint.as_deref())?;
-            evaluate(&cfg, &net, &cfg.train.out.join("eval"))?
+            evaluate(&cfg, &net, &pictures)?
         }
         Some("sph") => {
-            let (dataset, _) = cfg.eval_dataset().context("no eval dataset")?;
             let m = crate::baseline::manifest(&dataset)?;
             let dt = args.sph_dt.unwrap_or(m.dt);
             println!("baseline: our SPH solver with sub-steps ≤ {dt} s");
-            evaluate_with(
-                &cfg,
-                &cfg.train.out.join("eval-sph"),
-                |sd, steps| crate::baseline::sph_rollout(&m, sd, steps, dt),
-                None,
-            )?
+            evaluate_with(&cfg, &pictures, |sd, steps| crate::baseline::sph_rollout(&m, sd, steps, dt), None)?
         }
         Some(other) => anyhow::bail!("unknown baseline `{other}` (expected sph)"),
     };
     print_report(&report);
-    let json = args.json.clone().unwrap_or_else(|| cfg.train.out.join("eval.json"));
+    let json = args.json.clone().unwrap_or_else(|| cfg.train.out.join(format!("{name}.json")));
     dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
-    println!("metrics: {}", json.display());
+    println!("metrics: {}  pictures: {}", json.display(), pictures.display());
     Ok(())
 }
 
@@ -157,4 +172,24 @@ pub fn rollout(args: &RolloutArgs) -> Result<()> {
     let net = load_network(&cfg, args.checkpoint.as_deref())?;
     rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eval_outputs_are_named_by_what_was_evaluated() {
+        let n = |d: &str, split: &str, b: Option<&str>| eval_output_name(Path::new(d), split, b);
+        assert_eq!(n("../data/droplets2d-nograv", "test", None), "eval-droplets2d-nograv-test");
+        assert_eq!(n("../data/droplets2d-nograv/", "valid", None), "eval-droplets2d-nograv-valid");
+        assert_eq!(n("data/column1d-eval", "test", Some("sph")), "eval-sph-column1d-eval-test");
+        assert_eq!(n("..", "test", None), "eval-dataset-test");
+        // Never the name `dmcf train` gives its own test report.
+        for name in [n("eval", "test", None), n("x", "", None)] {
+            assert_ne!(name, "eval");
+        }
+        assert_ne!(n("a", "test", None), n("b", "test", None));
+        assert_ne!(n("a", "test", None), n("a", "test", Some("sph")));
+    }
 }

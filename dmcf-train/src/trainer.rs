@@ -449,13 +449,22 @@ impl Trainer {
 /// A fresh run in a directory that holds an earlier run moves the earlier run's files into
 /// `previous-N/` (nothing written is lost, and no stale checkpoint is taken for this run's).
 fn archive_previous_run(out: &std::path::Path) -> Result<()> {
-    let names = ["last.ckpt", "best.ckpt", "train.jsonl", "eval.json", "eval"];
+    let mut names: Vec<String> =
+        ["last.ckpt", "best.ckpt", "train.jsonl", "eval.json", "eval"].iter().map(|n| n.to_string()).collect();
+    // `dmcf eval`'s outputs of the earlier run (`eval-<dataset>-<split>[.json]`) describe its weights.
+    if let Ok(dir) = std::fs::read_dir(out) {
+        names.extend(
+            dir.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("eval-")),
+        );
+    }
     if !names.iter().any(|n| out.join(n).exists()) {
         return Ok(());
     }
     let dest = (1..).map(|k| out.join(format!("previous-{k}"))).find(|d| !d.exists()).expect("a free name");
     std::fs::create_dir_all(&dest).with_context(|| format!("creating {}", dest.display()))?;
-    for n in names {
+    for n in &names {
         let p = out.join(n);
         if p.exists() {
             std::fs::rename(&p, dest.join(n))
@@ -499,8 +508,15 @@ mod tests {
         assert!(d.path().join("previous-1/train.jsonl").exists());
         assert!(!d.path().join("last.ckpt").exists());
         std::fs::write(d.path().join("best.ckpt"), b"older").unwrap();
+        std::fs::write(d.path().join("eval-droplets2d-test.json"), b"{}").unwrap();
+        std::fs::create_dir(d.path().join("eval-droplets2d-test")).unwrap();
+        std::fs::write(d.path().join("evaluation-notes.txt"), b"mine").unwrap();
         archive_previous_run(d.path()).unwrap();
         assert!(d.path().join("previous-2/best.ckpt").exists(), "earlier archives are kept");
+        assert!(d.path().join("previous-2/eval-droplets2d-test.json").exists(), "dmcf eval's reports move too");
+        assert!(d.path().join("previous-2/eval-droplets2d-test").is_dir());
+        assert!(d.path().join("evaluation-notes.txt").exists(), "files that are not the run's stay");
+        assert!(d.path().join("previous-1/last.ckpt").exists(), "no archive moves into another");
     }
 
     #[test]
