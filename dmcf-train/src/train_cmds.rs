@@ -32,8 +32,8 @@ pub struct EvalArgs {
     /// Checkpoint (default: the run's best.ckpt, or the config's [weights]).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Write the report as JSON here (default `<train.out>/<name>.json`, pictures in
-    /// `<train.out>/<name>/`, with `<name>` from [`eval_output_name`]).
+    /// Write the report as JSON here (default `<train.out>/eval-[<baseline>-]<dataset>-<split>.json`;
+    /// the pictures go to the directory of that name).
     #[arg(long)]
     pub json: Option<PathBuf>,
     #[arg(long = "set")]
