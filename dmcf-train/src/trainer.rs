@@ -451,7 +451,8 @@ impl Trainer {
 fn archive_previous_run(out: &std::path::Path) -> Result<()> {
     let mut names: Vec<String> =
         ["last.ckpt", "best.ckpt", "train.jsonl", "eval.json", "eval"].iter().map(|n| n.to_string()).collect();
-    // `dmcf eval`'s outputs of the earlier run (`eval-<dataset>-<split>[.json]`) describe its weights.
+    // `dmcf eval`'s outputs in this directory (`eval-[sph-]<dataset>-<split>[.json]`) were scored
+    // beside the earlier run's weights: they go with them.
     if let Ok(dir) = std::fs::read_dir(out) {
         names.extend(
             dir.filter_map(|e| e.ok())
