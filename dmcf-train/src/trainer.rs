@@ -446,31 +446,30 @@ impl Trainer {
     }
 }
 
+/// What a run leaves in its `train.out`: checkpoints, log, `dmcf train`'s test report, and
+/// `dmcf eval`'s outputs (`eval-[sph-]<dataset>-<split>[.json]`, scored beside those weights).
+fn is_run_output(name: &str) -> bool {
+    matches!(name, "last.ckpt" | "best.ckpt" | "train.jsonl" | "eval.json" | "eval") || name.starts_with("eval-")
+}
+
 /// A fresh run in a directory that holds an earlier run moves the earlier run's files into
 /// `previous-N/` (nothing written is lost, and no stale checkpoint is taken for this run's).
 fn archive_previous_run(out: &std::path::Path) -> Result<()> {
-    let mut names: Vec<String> =
-        ["last.ckpt", "best.ckpt", "train.jsonl", "eval.json", "eval"].iter().map(|n| n.to_string()).collect();
-    // `dmcf eval`'s outputs in this directory (`eval-[sph-]<dataset>-<split>[.json]`) were scored
-    // beside the earlier run's weights: they go with them.
-    if let Ok(dir) = std::fs::read_dir(out) {
-        names.extend(
-            dir.filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with("eval-")),
-        );
-    }
-    if !names.iter().any(|n| out.join(n).exists()) {
+    // A missing directory holds nothing to move.
+    let Ok(dir) = std::fs::read_dir(out) else { return Ok(()) };
+    let names: Vec<String> = dir
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| is_run_output(n))
+        .collect();
+    if names.is_empty() {
         return Ok(());
     }
     let dest = (1..).map(|k| out.join(format!("previous-{k}"))).find(|d| !d.exists()).expect("a free name");
     std::fs::create_dir_all(&dest).with_context(|| format!("creating {}", dest.display()))?;
     for n in &names {
         let p = out.join(n);
-        if p.exists() {
-            std::fs::rename(&p, dest.join(n))
-                .with_context(|| format!("moving {} to {}", p.display(), dest.display()))?;
-        }
+        std::fs::rename(&p, dest.join(n)).with_context(|| format!("moving {} to {}", p.display(), dest.display()))?;
     }
     eprintln!("{} held an earlier run: moved to {} (use --resume to continue a run)", out.display(), dest.display());
     Ok(())
