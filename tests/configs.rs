@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use dmcf_data::generate::{generate, GenerateConfig};
+use dmcf_train::config::TrainSection;
 
 /// The `*.toml` files of `configs/<sub>` (sorted).
 fn toml_files(sub: &str) -> Vec<std::path::PathBuf> {
@@ -75,19 +76,75 @@ fn small_variants_have_the_full_schedule_shape() {
             dmcf_train::config::TrainConfig::from_file(&full, &[]).unwrap(),
         );
         assert_eq!(s.model, l.model, "{}", f.display());
-        let (a, b) = (&s.train, &l.train);
-        let frac = |v: &[usize], n: usize| v.iter().map(|&x| x as f64 / n as f64).collect::<Vec<_>>();
-        assert_eq!(frac(&a.lr_halve_at, a.steps), frac(&b.lr_halve_at, b.steps), "{}", f.display());
-        assert_eq!(frac(&a.window_bounds, a.steps), frac(&b.window_bounds, b.steps), "{}", f.display());
-        assert_eq!(frac(&a.warmup_bounds, a.steps), frac(&b.warmup_bounds, b.steps), "{}", f.display());
-        assert_eq!((&a.windows, &a.warmup_max), (&b.windows, &b.warmup_max), "{}", f.display());
-        assert_eq!(
-            (a.lr, a.loss_factor, a.neighbor_scale, a.max_density_error, a.jitter, a.rotate),
-            (b.lr, b.loss_factor, b.neighbor_scale, b.max_density_error, b.jitter, b.rotate),
-            "{}",
-            f.display()
-        );
+        assert_same_schedule_shape(&s.train, &l.train, &f.display().to_string());
         pairs += 1;
     }
     assert!(pairs >= 5, "{pairs} -small variants");
+}
+
+/// Both runs have the same schedule shape: every boundary at the same fraction of the run, the
+/// same windows and warm-up lengths, and the same optimiser and loss settings.
+fn assert_same_schedule_shape(a: &TrainSection, b: &TrainSection, what: &str) {
+    let frac = |v: &[usize], n: usize| v.iter().map(|&x| x as f64 / n as f64).collect::<Vec<_>>();
+    assert_eq!(frac(&a.lr_halve_at, a.steps), frac(&b.lr_halve_at, b.steps), "{what}");
+    assert_eq!(frac(&a.window_bounds, a.steps), frac(&b.window_bounds, b.steps), "{what}");
+    assert_eq!(frac(&a.warmup_bounds, a.steps), frac(&b.warmup_bounds, b.steps), "{what}");
+    assert_eq!((&a.windows, &a.warmup_max), (&b.windows, &b.warmup_max), "{what}");
+    assert_eq!(
+        (a.lr, a.loss_factor, a.neighbor_scale, a.max_density_error, a.jitter, a.rotate),
+        (b.lr, b.loss_factor, b.neighbor_scale, b.max_density_error, b.jitter, b.rotate),
+        "{what}"
+    );
+}
+
+/// The name of `f` with its step-count token (`-5k-`, `-18k-`, or a final `-6k`) replaced by
+/// `-#k`, or `None` if it has none.
+fn step_family(f: &Path) -> Option<String> {
+    let name = f.file_stem()?.to_string_lossy().into_owned();
+    let parts: Vec<&str> = name.split('-').collect();
+    let i = parts
+        .iter()
+        .position(|p| p.len() > 1 && p.ends_with('k') && p[..p.len() - 1].bytes().all(|b| b.is_ascii_digit()))?;
+    let mut family = parts.clone();
+    family[i] = "#k";
+    Some(family.join("-"))
+}
+
+/// Configs that differ only in their step count (`obstacles2d-2levels-5k-…`, `-15k-…`) train
+/// the same model on the same data with the schedule stretched: the README's "three times the
+/// steps, every bound at the same fraction" comparisons rest on this.
+#[test]
+fn step_count_variants_stretch_the_same_schedule() {
+    let mut families: std::collections::BTreeMap<String, Vec<std::path::PathBuf>> = Default::default();
+    for f in train_configs() {
+        if let Some(k) = step_family(&f) {
+            families.entry(k).or_default().push(f);
+        }
+    }
+    families.retain(|_, v| v.len() > 1);
+    assert!(families.contains_key("liquid3d-2levels-#k-widegrav"), "{families:?}");
+    assert!(families.len() >= 4, "{families:?}");
+    for files in families.values() {
+        let first = dmcf_train::config::TrainConfig::from_file(&files[0], &[]).unwrap();
+        for f in &files[1..] {
+            let other = dmcf_train::config::TrainConfig::from_file(f, &[]).unwrap();
+            let what = format!("{} against {}", f.display(), files[0].display());
+            assert_eq!(first.model, other.model, "{what}");
+            assert_eq!(first.data.as_ref().map(|d| &d.dataset), other.data.as_ref().map(|d| &d.dataset), "{what}");
+            let (a, b) = (&first.train, &other.train);
+            assert_ne!(a.steps, b.steps, "{what}");
+            assert_eq!(a.window_blend as f64 / a.steps as f64, b.window_blend as f64 / b.steps as f64, "{what}");
+            assert_eq!((a.batch, a.seed), (b.batch, b.seed), "{what}");
+            assert_same_schedule_shape(a, b, &what);
+        }
+    }
+}
+
+#[test]
+fn step_family_names() {
+    let fam = |s: &str| step_family(Path::new(s));
+    assert_eq!(fam("configs/liquid3d-2levels-18k-widegrav.toml").as_deref(), Some("liquid3d-2levels-#k-widegrav"));
+    assert_eq!(fam("obstacles2d-2levels-5k.toml").as_deref(), Some("obstacles2d-2levels-#k"));
+    assert_eq!(fam("liquid3d-small.toml"), None);
+    assert_eq!(fam("obstacles2d-k-x.toml"), None);
 }
