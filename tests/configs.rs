@@ -101,13 +101,12 @@ fn assert_same_schedule_shape(a: &TrainSection, b: &TrainSection, what: &str) {
 /// `-#k`, or `None` if it has none.
 fn step_family(f: &Path) -> Option<String> {
     let name = f.file_stem()?.to_string_lossy().into_owned();
-    let parts: Vec<&str> = name.split('-').collect();
+    let mut parts: Vec<&str> = name.split('-').collect();
     let i = parts
         .iter()
         .position(|p| p.len() > 1 && p.ends_with('k') && p[..p.len() - 1].bytes().all(|b| b.is_ascii_digit()))?;
-    let mut family = parts.clone();
-    family[i] = "#k";
-    Some(family.join("-"))
+    parts[i] = "#k";
+    Some(parts.join("-"))
 }
 
 /// Configs that differ only in their step count (`obstacles2d-2levels-5k-…`, `-15k-…`) train
