@@ -1,5 +1,5 @@
 //! The trainer end to end on a tiny generated 1D column dataset: a resumed run continues
-//! bit-for-bit (2 × 50 steps = 100 steps). Alone in its process (see `train_errors.rs`).
+//! bit-for-bit (2 × 50 steps = 100 steps), its log too. Alone in its process (see `train_errors.rs`).
 
 mod common;
 
@@ -19,6 +19,12 @@ fn resumed_training_equals_the_uninterrupted_run() {
     let mut b = Trainer::new(cfg_b.clone(), false).unwrap();
     b.run(Some(50), false).unwrap();
     drop(b);
+    // As if the process had gone on past its checkpoint at step 50 and been killed mid-line:
+    // the resumed run logs those steps once, not twice.
+    let log_b = dir.join("b/train.jsonl");
+    let mut text = std::fs::read_to_string(&log_b).unwrap();
+    text.push_str("{\"step\":51,\"loss\":1.0}\n{\"step\":52,\"lo");
+    std::fs::write(&log_b, text).unwrap();
     let mut b = Trainer::new(cfg_b, true).unwrap();
     assert_eq!(b.step, 50);
     b.run(None, false).unwrap();

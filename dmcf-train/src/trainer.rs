@@ -126,6 +126,7 @@ impl Trainer {
             optim = ck.optimizer(optim)?;
             step = ck.meta.step;
             best_valid = ck.meta.best_valid;
+            trim_log(&cfg.train.out.join("train.jsonl"), step)?;
         }
         if !resume {
             archive_previous_run(&cfg.train.out)?;
@@ -475,6 +476,38 @@ fn archive_previous_run(out: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
+/// On resume, `train.jsonl` keeps only the records of the steps the checkpoint holds: a run
+/// stopped after its last checkpoint has logged steps that the resumed run does again (the
+/// same, as each step's randomness is seeded by its index), which would otherwise be logged
+/// twice. Rewritten through a temporary file; a missing log is left missing.
+fn trim_log(path: &std::path::Path, step: usize) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let kept = log_records_up_to(&text, step)
+        .map_err(|(line, why)| anyhow::anyhow!("{}: line {line}: {why}; cannot resume its log", path.display()))?;
+    if kept.len() != text.len() {
+        dmcf_data::io::write_atomic(path, kept.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// The lines of a training log (one JSON record with a `step` per line) up to and including
+/// `step`. A last line without its newline is a record torn by a killed process and is dropped;
+/// any other line that is not a record is an error `(line number, why)`.
+fn log_records_up_to(text: &str, step: usize) -> std::result::Result<String, (usize, String)> {
+    let mut kept = String::with_capacity(text.len());
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        if !line.ends_with('\n') {
+            break;
+        }
+        let record: serde_json::Value = serde_json::from_str(line).map_err(|e| (i + 1, e.to_string()))?;
+        let s = record.get("step").and_then(|s| s.as_u64()).ok_or((i + 1, "no `step`".to_string()))?;
+        if s as usize <= step {
+            kept.push_str(line);
+        }
+    }
+    Ok(kept)
+}
+
 /// Rotation about y (the gravity axis) by `angle` radians.
 pub fn rotate_y(p: &[P3], angle: f32) -> Vec<P3> {
     if angle == 0.0 {
@@ -495,6 +528,32 @@ fn rotate_scene(scene: &Scene, angle: f32) -> Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_resumed_log_keeps_the_checkpointed_steps_only() {
+        let log = "{\"step\":1}\n{\"step\":2,\"loss\":0.5}\n{\"step\":3}\n{\"step\":4}\n";
+        assert_eq!(log_records_up_to(log, 2).unwrap(), "{\"step\":1}\n{\"step\":2,\"loss\":0.5}\n");
+        assert_eq!(log_records_up_to(log, 9).unwrap(), log, "nothing past the checkpoint: unchanged");
+        let torn = "{\"step\":1}\n{\"step\":2}\n{\"st";
+        assert_eq!(log_records_up_to(torn, 9).unwrap(), "{\"step\":1}\n{\"step\":2}\n");
+        assert_eq!(log_records_up_to("{\"step\":1}\ngarbage\n{\"step\":2}\n", 9).unwrap_err().0, 2);
+        let e = log_records_up_to("{\"loss\":1}\n", 9).unwrap_err();
+        assert_eq!(e, (1, "no `step`".to_string()));
+    }
+
+    #[test]
+    fn trimming_a_log_names_the_file_and_line() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("train.jsonl");
+        trim_log(&p, 3).unwrap();
+        assert!(!p.exists(), "a missing log stays missing");
+        std::fs::write(&p, "{\"step\":3}\n{\"step\":4}\n").unwrap();
+        trim_log(&p, 3).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "{\"step\":3}\n");
+        std::fs::write(&p, "{\"step\":3}\n[1]\n").unwrap();
+        let e = trim_log(&p, 3).unwrap_err().to_string();
+        assert!(e.contains("train.jsonl: line 2"), "{e}");
+    }
 
     #[test]
     fn a_fresh_run_moves_the_previous_runs_files_aside() {
