@@ -481,7 +481,11 @@ fn archive_previous_run(out: &std::path::Path) -> Result<()> {
 /// same, as each step's randomness is seeded by its index), which would otherwise be logged
 /// twice. Rewritten through a temporary file; a missing log is left missing.
 fn trim_log(path: &std::path::Path, step: usize) -> Result<()> {
-    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
     let kept = log_records_up_to(&text, step)
         .map_err(|(line, why)| anyhow::anyhow!("{}: line {line}: {why}; cannot resume its log", path.display()))?;
     if kept.len() != text.len() {
@@ -550,6 +554,9 @@ mod tests {
         std::fs::write(&p, "{\"step\":3}\n{\"step\":4}\n").unwrap();
         trim_log(&p, 3).unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "{\"step\":3}\n");
+        std::fs::write(&p, b"{\"step\":3}\n\xff\n").unwrap();
+        let e = format!("{:#}", trim_log(&p, 3).unwrap_err());
+        assert!(e.contains("reading") && e.contains("train.jsonl"), "a log that is not text: {e}");
         std::fs::write(&p, "{\"step\":3}\n[1]\n").unwrap();
         let e = trim_log(&p, 3).unwrap_err().to_string();
         assert!(e.contains("train.jsonl: line 2"), "{e}");
