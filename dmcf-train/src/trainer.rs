@@ -126,7 +126,7 @@ impl Trainer {
             optim = ck.optimizer(optim)?;
             step = ck.meta.step;
             best_valid = ck.meta.best_valid;
-            trim_log(&cfg.train.out.join("train.jsonl"), step)?;
+            trim_log(&cfg.train.out.join(LOG_FILE), step)?;
         }
         if !resume {
             archive_previous_run(&cfg.train.out)?;
@@ -381,7 +381,7 @@ impl Trainer {
         let end = until.unwrap_or(self.cfg.train.steps).min(self.cfg.train.steps);
         let out = self.cfg.train.out.clone();
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-        let log_path = out.join("train.jsonl");
+        let log_path = out.join(LOG_FILE);
         let mut log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -447,10 +447,13 @@ impl Trainer {
     }
 }
 
+/// The per-step log in a run's `train.out`: one JSON record per line.
+const LOG_FILE: &str = "train.jsonl";
+
 /// What a run leaves in its `train.out`: checkpoints, log, `dmcf train`'s test report, and
 /// `dmcf eval`'s outputs (`eval-[sph-]<dataset>-<split>[.json]`, scored beside those weights).
 fn is_run_output(name: &str) -> bool {
-    matches!(name, "last.ckpt" | "best.ckpt" | "train.jsonl" | "eval.json" | "eval") || name.starts_with("eval-")
+    matches!(name, "last.ckpt" | "best.ckpt" | LOG_FILE | "eval.json" | "eval") || name.starts_with("eval-")
 }
 
 /// A fresh run in a directory that holds an earlier run moves the earlier run's files into
