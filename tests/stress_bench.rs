@@ -115,6 +115,31 @@ fn an_untrained_network_breaks_the_bounds_and_adversarial_scenes_are_defined() {
     assert_eq!(case("single").frames_done, 20);
 }
 
+/// A perturbed case draws the same perturbation however the cases are chosen: `kick` run alone
+/// reports what it reports after `long` and `noise` (random network, every field but the time).
+#[test]
+fn a_case_run_alone_reproduces_its_full_suite_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let cfg = config(dir, "c", &[]);
+    #[allow(deprecated)]
+    let dev = burn::tensor::Device::ndarray();
+    let net = Network::init_seeded(&cfg.model, &dev, 0);
+    let file = &split_files(&dir.join("ds"), "test").unwrap()[0];
+    let scene = SceneData::read(file, cfg.model.gravity).unwrap();
+    let kick = |cases: &[&str]| {
+        let model = dmcf_train::stress::Model::Network(&net);
+        let report = stress(&model, &cfg, &scene, &args(&dir.join("c.toml"), cases), &dir.join("pics")).unwrap();
+        let mut v = serde_json::to_value(report.cases.iter().find(|c| c.case == "kick").unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("seconds");
+        v
+    };
+    let alone = kick(&["kick"]);
+    assert!(alone["max_density_error"].as_f64().unwrap() > 0.0, "{alone}");
+    assert_eq!(alone, kick(&["long", "noise", "kick"]));
+}
+
 #[test]
 fn the_command_prints_the_broken_bound_and_exits_non_zero() {
     let tmp = tempfile::tempdir().unwrap();

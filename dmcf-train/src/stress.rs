@@ -43,7 +43,8 @@ pub struct StressArgs {
     /// Run only these cases (comma-separated; default all). See `CASES`.
     #[arg(long, value_delimiter = ',')]
     pub cases: Vec<String>,
-    /// Seed of the perturbations.
+    /// Seed of the perturbations (a case draws from seed + its index in `CASES`, whichever
+    /// cases are chosen).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Report as JSON here (default `<train.out>/stress.json`).
@@ -491,8 +492,8 @@ pub fn stress(
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut cases = Vec::new();
-    for (k, name) in chosen.iter().enumerate() {
-        let rep = match base.build(name, long, args.short_frames, args.seed.wrapping_add(k as u64)) {
+    for name in &chosen {
+        let rep = match base.build(name, long, args.short_frames, case_seed(args.seed, name)) {
             Ok(c) => run_case(model, &base, name, &c, &bounds, Some(&out.join(format!("{name}.png")))),
             Err(why) => CaseReport { case: name.to_string(), skipped: Some(why), ..Default::default() },
         };
@@ -500,6 +501,13 @@ pub fn stress(
         cases.push(rep);
     }
     Ok(StressReport { scene: scene.name(), spacing, bounds, cases })
+}
+
+/// The seed a case's perturbation draws from: `seed` plus the case's place in [`CASES`], not in
+/// the `--cases` list, so a case run alone reproduces its result in the full suite.
+fn case_seed(seed: u64, case: &str) -> u64 {
+    let k = CASES.iter().position(|c| *c == case).expect("cases are checked against CASES");
+    seed.wrapping_add(k as u64)
 }
 
 fn print_case(r: &CaseReport) {
