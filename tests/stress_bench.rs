@@ -27,6 +27,19 @@ fn random_model(dir: &std::path::Path) -> dmcf_train::config::TrainConfig {
     cfg
 }
 
+/// The tiny column dataset and config in `dir`, a random (untrained) network of that config and
+/// the first test scene.
+fn random_network_on_a_test_scene(dir: &std::path::Path) -> (dmcf_train::config::TrainConfig, Network, SceneData) {
+    dataset(dir);
+    let cfg = config(dir, "c", &[]);
+    #[allow(deprecated)]
+    let dev = burn::tensor::Device::ndarray();
+    let net = Network::init_seeded(&cfg.model, &dev, 0);
+    let file = &split_files(&dir.join("ds"), "test").unwrap()[0];
+    let scene = SceneData::read(file, cfg.model.gravity).unwrap();
+    (cfg, net, scene)
+}
+
 fn args(config: &std::path::Path, cases: &[&str]) -> StressArgs {
     StressArgs {
         config: config.to_path_buf(),
@@ -81,13 +94,7 @@ fn reference_data_meets_the_stability_bounds() {
 fn an_untrained_network_breaks_the_bounds_and_adversarial_scenes_are_defined() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    dataset(dir);
-    let cfg = config(dir, "c", &[]);
-    #[allow(deprecated)]
-    let dev = burn::tensor::Device::ndarray();
-    let net = Network::init_seeded(&cfg.model, &dev, 0);
-    let file = &split_files(&dir.join("ds"), "test").unwrap()[0];
-    let scene = SceneData::read(file, cfg.model.gravity).unwrap();
+    let (cfg, net, scene) = random_network_on_a_test_scene(dir);
     let cases = ["long", "tiled-x10", "gravity-rotated", "coincident", "single", "empty"];
     let report = stress(
         &dmcf_train::stress::Model::Network(&net),
@@ -121,13 +128,7 @@ fn an_untrained_network_breaks_the_bounds_and_adversarial_scenes_are_defined() {
 fn a_case_run_alone_reproduces_its_full_suite_result() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    dataset(dir);
-    let cfg = config(dir, "c", &[]);
-    #[allow(deprecated)]
-    let dev = burn::tensor::Device::ndarray();
-    let net = Network::init_seeded(&cfg.model, &dev, 0);
-    let file = &split_files(&dir.join("ds"), "test").unwrap()[0];
-    let scene = SceneData::read(file, cfg.model.gravity).unwrap();
+    let (cfg, net, scene) = random_network_on_a_test_scene(dir);
     let kick = |cases: &[&str]| {
         let model = dmcf_train::stress::Model::Network(&net);
         let report = stress(&model, &cfg, &scene, &args(&dir.join("c.toml"), cases), &dir.join("pics")).unwrap();
