@@ -17,11 +17,7 @@ use dmcf_train::stress::{stress, StressArgs};
 /// A random (untrained) column network saved as `dir/random.ckpt`, with the tiny dataset and
 /// config `dir/c.toml`.
 fn random_model(dir: &std::path::Path) -> dmcf_train::config::TrainConfig {
-    dataset(dir);
-    let cfg = config(dir, "c", &[]);
-    #[allow(deprecated)]
-    let dev = burn::tensor::Device::ndarray();
-    let net = Network::init_seeded(&cfg.model, &dev, 0);
+    let (cfg, net, _) = random_network_on_a_test_scene(dir);
     let meta = dmcf_train::checkpoint::CheckpointMeta { step: 0, best_valid: None, model: toml::Table::new() };
     dmcf_train::checkpoint::save(&dir.join("random.ckpt"), &meta, &net, None).unwrap();
     cfg
