@@ -1,0 +1,40 @@
+#!/usr/bin/env python3
+"""How close the fluid of a dataset's scenes comes to the box's ceiling.
+
+    python3 -m venv /var/tmp/v && /var/tmp/v/bin/pip install zstandard msgpack numpy
+    /var/tmp/v/bin/python scripts/ceiling_reach.py 'data/liquid3d-small-widegrav/train/*.zst'
+
+Per glob: the ceiling's first layer (the lowest boundary particles whose normals point down),
+the per-scene maximum fluid height (min / median / max over scenes), and how many scenes come
+within 0.05 m of that layer. Written to check whether the 3D stress failures through the
+ceiling come from training data that never reach it (README, *3D liquid, `-small`*).
+"""
+import glob
+import sys
+
+import msgpack
+import numpy as np
+import zstandard
+
+
+def array(a):
+    kind = a[b"type"] if isinstance(a[b"type"], str) else a[b"type"].decode()
+    return np.frombuffer(a[b"data"], dtype=np.dtype(kind)).reshape(a[b"shape"])
+
+
+def frames(path):
+    raw = zstandard.ZstdDecompressor().decompressobj().decompress(open(path, "rb").read())
+    return msgpack.unpackb(raw, raw=False, strict_map_key=False)
+
+
+for pattern in sys.argv[1:]:
+    tops = []
+    for path in sorted(glob.glob(pattern)):
+        fr = frames(path)
+        box, normals = array(fr[0]["box"]), array(fr[0]["box_normals"])
+        ceiling = box[normals[:, 1] < -0.5][:, 1].min()
+        tops.append(max(array(f["pos"])[:, 1].max() for f in fr))
+    near = sum(t > ceiling - 0.05 for t in tops)
+    print(f"{pattern}: ceiling's first layer y = {ceiling:.3f} m; max fluid y per scene "
+          f"min / median / max {np.min(tops):.3f} / {np.median(tops):.3f} / {np.max(tops):.3f} m; "
+          f"{near} of {len(tops)} scenes within 0.05 m of it")
