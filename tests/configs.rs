@@ -46,8 +46,8 @@ fn train_configs() -> Vec<std::path::PathBuf> {
     toml_files("")
 }
 
-/// Every training config parses (unknown keys would be errors), its model validates, and the
-/// generation configs it names exist and parse.
+/// Every training config parses (unknown keys would be errors), its model validates, the
+/// generation configs it names exist and parse, and its `train.init` checkpoint loads.
 #[test]
 fn train_configs_parse_and_name_existing_generators() {
     let files = train_configs();
@@ -55,9 +55,16 @@ fn train_configs_parse_and_name_existing_generators() {
     for f in &files {
         let cfg = dmcf_train::config::TrainConfig::from_file(f, &[]).unwrap_or_else(|e| panic!("{e}"));
         cfg.model.validate().unwrap_or_else(|e| panic!("{}: {e}", f.display()));
-        let gens = cfg.data.iter().filter_map(|d| d.generate.clone()).chain(cfg.eval.generate.clone());
+        let extra = cfg.data.iter().flat_map(|d| d.extra.iter().filter_map(|x| x.generate.clone()));
+        let gens = cfg.data.iter().filter_map(|d| d.generate.clone()).chain(extra).chain(cfg.eval.generate.clone());
         for g in gens {
             GenerateConfig::from_file(&g).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        }
+        // A fine-tuning run starts from a committed checkpoint of the same model.
+        if let Some(init) = &cfg.train.init {
+            let ck =
+                dmcf_train::checkpoint::load(init).unwrap_or_else(|e| panic!("{}: train.init: {e:#}", f.display()));
+            assert_eq!(ck.meta.model, cfg.model_table, "{}: train.init has another [model]", f.display());
         }
     }
 }

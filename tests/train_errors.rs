@@ -40,3 +40,57 @@ fn sph_baseline_with_the_data_step_reproduces_the_data() {
     assert!(e_fine < 1e-5, "same step: {e_fine} m");
     assert!(e_coarse > e_fine, "a coarser step should differ more ({e_coarse} vs {e_fine})");
 }
+
+/// `train.init` starts a fresh run (step 0, schedules from their start, no best validation) from
+/// another run's parameters, `data.extra` adds its datasets' train scenes, and an init checkpoint
+/// of another model is refused naming the file and the key.
+#[test]
+fn fine_tuning_starts_from_the_checkpoints_parameters_on_the_extra_scenes_too() {
+    use common::train_data::probe;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    let gen = dir.join("gen2.toml");
+    std::fs::write(
+        &gen,
+        "[dataset]\nout = 'ds2'\nseed = 7\nframes = 24\nsplits = { train = 2 }\n\
+         [column1d]\nmin_particles = 2\nmax_particles = 8\n",
+    )
+    .unwrap();
+    let mut a = Trainer::new(config(dir, "a", &["train.steps=10"]), false).unwrap();
+    a.run(None, false).unwrap();
+    let trained = probe(&burn::module::Module::valid(&a.model), dir, 3);
+    let base = Trainer::new(config(dir, "base", &[]), false).unwrap();
+    assert_eq!(base.train_scenes(), 3);
+    let fresh = probe(&burn::module::Module::valid(&base.model), dir, 3);
+
+    // `extra` names a dataset and its generator, which makes it here (`dmcf train` runs the
+    // generator itself when the dataset is missing).
+    let extra = "data.extra=[{ dataset = 'ds2', generate = 'gen2.toml' }]";
+    let ft_cfg = config(dir, "ft", &["train.init='a/last.ckpt'", extra]);
+    assert_eq!(ft_cfg.train.init.as_deref(), Some(dir.join("a/last.ckpt").as_path()));
+    dmcf_data::generate::generate(
+        &dmcf_data::generate::GenerateConfig::from_file(
+            ft_cfg.data.as_ref().unwrap().extra[0].generate.as_ref().unwrap(),
+        )
+        .unwrap(),
+        false,
+    )
+    .unwrap();
+    let mut ft = Trainer::new(ft_cfg, false).unwrap();
+    assert_eq!((ft.step, ft.best_valid), (0, None));
+    assert_eq!(ft.train_scenes(), 5, "3 scenes of ds + 2 of ds2");
+    let started = probe(&burn::module::Module::valid(&ft.model), dir, 3);
+    let same = |x: &[[f32; 3]], y: &[[f32; 3]]| {
+        x.iter().flatten().zip(y.iter().flatten()).all(|(p, q)| p.to_bits() == q.to_bits())
+    };
+    assert!(same(&started, &trained), "the fine-tuning run starts from the checkpoint's parameters");
+    assert!(!same(&started, &fresh), "and not from the seed's");
+    ft.run(Some(2), false).unwrap();
+    let logged = common::train_data::log(&dir.join("ft/train.jsonl"));
+    assert_eq!(logged.first().unwrap()["step"], 1, "the step count starts afresh");
+
+    let other = config(dir, "bad", &["train.init='a/last.ckpt'", "model.use_acc=true"]);
+    let err = format!("{:#}", Trainer::new(other, false).err().unwrap());
+    assert!(err.contains("a/last.ckpt") && err.contains("train.init") && err.contains("[model]"), "{err}");
+}

@@ -26,6 +26,21 @@ pub struct DataSection {
     /// Generation config (`configs/data/*.toml`) run by `dmcf train` when the dataset is missing.
     #[serde(default)]
     pub generate: Option<PathBuf>,
+    /// More datasets whose `train/` splits join `dataset`'s in training (e.g. scenes the main
+    /// family rarely draws); validation and evaluation use `dataset` alone.
+    #[serde(default)]
+    pub extra: Vec<ExtraData>,
+}
+
+/// One entry of `[data] extra`: `{ dataset = "…", generate = "…" }`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtraData {
+    /// Dataset directory with a `train/` split (relative to the config file).
+    pub dataset: PathBuf,
+    /// Generation config run by `dmcf train` when its `train/` is missing.
+    #[serde(default)]
+    pub generate: Option<PathBuf>,
 }
 
 fn d_steps() -> usize {
@@ -153,6 +168,12 @@ pub struct TrainSection {
     /// Run directory (relative to the config file): checkpoints, log, metrics.
     #[serde(default = "d_out")]
     pub out: PathBuf,
+    /// Checkpoint whose parameters a fresh run starts from (fine-tuning; relative to the config
+    /// file). Its `[model]` must equal the config's; the optimiser state, the step count (and so
+    /// every schedule) and the best validation start afresh. `--resume` ignores it: a resumed
+    /// run continues from its own `last.ckpt`.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
     /// Backend that training, evaluation, rollouts, `stress` and `bench` run the network on:
     /// `ndarray` (CPU, the default) or `wgpu` (a binary built with `--features wgpu`).
     #[serde(default)]
@@ -306,6 +327,10 @@ impl TrainConfig {
         if let Some(d) = &mut data {
             d.dataset = dir.join(&d.dataset);
             d.generate = d.generate.as_ref().map(|g| dir.join(g));
+            for x in &mut d.extra {
+                x.dataset = dir.join(&x.dataset);
+                x.generate = x.generate.as_ref().map(|g| dir.join(g));
+            }
         }
         let mut weights = raw.weights;
         if let Some(w) = &mut weights {
@@ -313,6 +338,7 @@ impl TrainConfig {
         }
         let mut train = train;
         train.out = dir.join(&train.out);
+        train.init = train.init.map(|i| dir.join(i));
         let mut eval = raw.eval.unwrap_or_default();
         eval.dataset = eval.dataset.map(|d| dir.join(d));
         eval.generate = eval.generate.map(|g| dir.join(g));
@@ -383,5 +409,24 @@ mod tests {
         let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[evall]\n");
         let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
         assert!(msg.contains("evall"), "{msg}");
+    }
+
+    #[test]
+    fn extra_datasets_and_init_are_relative_to_the_config_and_checked() {
+        let (d, p) = write(
+            "[data]\ndataset = 'ds'\nextra = [{ dataset = 'more', generate = 'g.toml' }, { dataset = 'x' }]\n\
+             [model]\npreset = 'column1d'\n[train]\ninit = 'runs/a/best.ckpt'\n",
+        );
+        let c = TrainConfig::from_file(&p, &[]).unwrap();
+        let data = c.data.unwrap();
+        assert_eq!(data.extra.len(), 2);
+        assert_eq!(data.extra[0].dataset, d.path().join("more"));
+        assert_eq!(data.extra[0].generate.as_deref(), Some(d.path().join("g.toml").as_path()));
+        assert_eq!(data.extra[1].generate, None);
+        assert_eq!(c.train.init, Some(d.path().join("runs/a/best.ckpt")));
+
+        let (_d, p) = write("[data]\ndataset = 'ds'\nextra = [{ datset = 'more' }]\n[model]\npreset = 'column1d'\n");
+        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        assert!(msg.contains("datset") && msg.contains("c.toml"), "{msg}");
     }
 }

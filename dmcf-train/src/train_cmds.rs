@@ -90,6 +90,9 @@ fn ensure(dataset: &std::path::Path, gen: Option<&std::path::Path>, split: &str)
 fn ensure_dataset(cfg: &TrainConfig) -> Result<()> {
     let data = cfg.data.as_ref().context("the config has no [data] section")?;
     ensure(&data.dataset, data.generate.as_deref(), "train")?;
+    for x in &data.extra {
+        ensure(&x.dataset, x.generate.as_deref(), "train")?;
+    }
     ensure_eval_dataset(cfg)
 }
 
@@ -103,11 +106,12 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     ensure_dataset(&cfg)?;
     let mut trainer = Trainer::new(cfg.clone(), args.resume)?;
     println!(
-        "training {:?} ({} parameters) for {} steps on {} → {}",
+        "training {:?} ({} parameters) for {} steps on {} ({} training scenes) → {}",
         cfg.model.variant,
         burn::module::Module::num_params(&trainer.model),
         cfg.train.steps,
         cfg.data.as_ref().map(|d| d.dataset.display().to_string()).unwrap_or_default(),
+        trainer.train_scenes(),
         cfg.train.out.display()
     );
     let t0 = std::time::Instant::now();

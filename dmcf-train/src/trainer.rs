@@ -70,6 +70,20 @@ pub struct Trainer {
     worker_devices: Vec<Device>,
 }
 
+/// Loading `ck` (read from `path`) into the config's network needs the same `[model]`; `why`
+/// names what loads it (`resume`, `train.init`).
+fn same_model(ck: &checkpoint::Loaded, cfg: &TrainConfig, path: &std::path::Path, why: &str) -> Result<()> {
+    if ck.meta.model != cfg.model_table {
+        bail!(
+            "{}: the checkpoint's [model] ({}) differs from the config's ({}); {why} needs the same model",
+            path.display(),
+            toml::Value::Table(ck.meta.model.clone()),
+            toml::Value::Table(cfg.model_table.clone())
+        );
+    }
+    Ok(())
+}
+
 /// The autodiff device of `[train] backend` (an error naming the config when that backend is
 /// not compiled in).
 pub fn train_device(cfg: &TrainConfig) -> Result<Device> {
@@ -96,9 +110,17 @@ impl Trainer {
             .collect::<Result<Vec<_>>>()?;
         let data = cfg.data.as_ref().context("the config has no [data] section")?;
         let g = cfg.model.gravity;
-        let train = read_split(&data.dataset, "train", g)?;
+        let mut train = read_split(&data.dataset, "train", g)?;
         if train.is_empty() {
             bail!("{}: the train split is empty", data.dataset.display());
+        }
+        for x in &data.extra {
+            let more =
+                read_split(&x.dataset, "train", g).with_context(|| format!("{}: data.extra", cfg.file.display()))?;
+            if more.is_empty() {
+                bail!("{}: data.extra: {}: the train split is empty", cfg.file.display(), x.dataset.display());
+            }
+            train.extend(more);
         }
         let valid = read_split(&data.dataset, "valid", g).unwrap_or_default();
         // Initialised on the CPU whatever the backend: the same seed gives the same weights on
@@ -114,14 +136,7 @@ impl Trainer {
         if resume {
             let path = cfg.train.out.join("last.ckpt");
             let ck = checkpoint::load(&path)?;
-            if ck.meta.model != cfg.model_table {
-                bail!(
-                    "{}: the checkpoint's [model] ({}) differs from the config's ({}); resume needs the same model",
-                    path.display(),
-                    toml::Value::Table(ck.meta.model.clone()),
-                    toml::Value::Table(cfg.model_table.clone())
-                );
-            }
+            same_model(&ck, &cfg, &path, "resume")?;
             model = ck.model(model)?;
             optim = ck.optimizer(optim)?;
             step = ck.meta.step;
@@ -129,9 +144,19 @@ impl Trainer {
             trim_log(&cfg.train.out.join(LOG_FILE), step)?;
         }
         if !resume {
+            if let Some(path) = &cfg.train.init {
+                let ck = checkpoint::load(path).with_context(|| format!("{}: train.init", cfg.file.display()))?;
+                same_model(&ck, &cfg, path, "train.init")?;
+                model = ck.model(model)?;
+            }
             archive_previous_run(&cfg.train.out)?;
         }
         Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device, worker_devices })
+    }
+
+    /// Scenes of the training set (`[data] dataset`'s `train/` and every `extra` one's).
+    pub fn train_scenes(&self) -> usize {
+        self.train.len()
     }
 
     fn rng(&self, step: usize) -> ChaCha8Rng {
