@@ -50,13 +50,7 @@ fn fine_tuning_starts_from_the_checkpoints_parameters_on_the_extra_scenes_too() 
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     dataset(dir);
-    let gen = dir.join("gen2.toml");
-    std::fs::write(
-        &gen,
-        "[dataset]\nout = 'ds2'\nseed = 7\nframes = 24\nsplits = { train = 2 }\n\
-         [column1d]\nmin_particles = 2\nmax_particles = 8\n",
-    )
-    .unwrap();
+    common::train_data::column_dataset(dir, "ds2", 7, "{ train = 2 }");
     let mut a = Trainer::new(config(dir, "a", &["train.steps=10"]), false).unwrap();
     a.run(None, false).unwrap();
     let trained = probe(&burn::module::Module::valid(&a.model), dir, 3);
@@ -64,19 +58,9 @@ fn fine_tuning_starts_from_the_checkpoints_parameters_on_the_extra_scenes_too() 
     assert_eq!(base.train_scenes(), 3);
     let fresh = probe(&burn::module::Module::valid(&base.model), dir, 3);
 
-    // `extra` names a dataset and its generator, which makes it here (`dmcf train` runs the
-    // generator itself when the dataset is missing).
-    let extra = "data.extra=[{ dataset = 'ds2', generate = 'gen2.toml' }]";
+    let extra = "data.extra=[{ dataset = 'ds2', generate = 'gen-ds2.toml' }]";
     let ft_cfg = config(dir, "ft", &["train.init='a/last.ckpt'", extra]);
     assert_eq!(ft_cfg.train.init.as_deref(), Some(dir.join("a/last.ckpt").as_path()));
-    dmcf_data::generate::generate(
-        &dmcf_data::generate::GenerateConfig::from_file(
-            ft_cfg.data.as_ref().unwrap().extra[0].generate.as_ref().unwrap(),
-        )
-        .unwrap(),
-        false,
-    )
-    .unwrap();
     let mut ft = Trainer::new(ft_cfg, false).unwrap();
     assert_eq!((ft.step, ft.best_valid), (0, None));
     assert_eq!(ft.train_scenes(), 5, "3 scenes of ds + 2 of ds2");

@@ -7,11 +7,19 @@ use dmcf_train::config::TrainConfig;
 
 /// Writes `dir/ds`: 3 train, 1 valid, 1 test column of 2–8 particles × 24 frames.
 pub fn dataset(dir: &Path) {
-    let gen = dir.join("gen.toml");
+    column_dataset(dir, "ds", 0, "{ train = 3, valid = 1, test = 1 }");
+}
+
+/// Writes `dir/<out>` from the generator `dir/gen-<out>.toml` (also written): columns of 2–8
+/// particles × 24 frames drawn from `seed`, `splits` as in a data config.
+pub fn column_dataset(dir: &Path, out: &str, seed: u64, splits: &str) {
+    let gen = dir.join(format!("gen-{out}.toml"));
     std::fs::write(
         &gen,
-        "[dataset]\nout = 'ds'\nframes = 24\nsplits = { train = 3, valid = 1, test = 1 }\n\
-         [column1d]\nmin_particles = 2\nmax_particles = 8\n",
+        format!(
+            "[dataset]\nout = '{out}'\nseed = {seed}\nframes = 24\nsplits = {splits}\n\
+             [column1d]\nmin_particles = 2\nmax_particles = 8\n"
+        ),
     )
     .unwrap();
     generate(&GenerateConfig::from_file(&gen).unwrap(), false).unwrap();
