@@ -142,8 +142,7 @@ impl Trainer {
             step = ck.meta.step;
             best_valid = ck.meta.best_valid;
             trim_log(&cfg.train.out.join(LOG_FILE), step)?;
-        }
-        if !resume {
+        } else {
             if let Some(path) = &cfg.train.init {
                 let ck = checkpoint::load(path).with_context(|| format!("{}: train.init", cfg.file.display()))?;
                 same_model(&ck, &cfg, path, "train.init")?;
