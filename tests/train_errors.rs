@@ -77,4 +77,11 @@ fn fine_tuning_starts_from_the_checkpoints_parameters_on_the_extra_scenes_too() 
     let other = config(dir, "bad", &["train.init='a/last.ckpt'", "model.use_acc=true"]);
     let err = format!("{:#}", Trainer::new(other, false).err().unwrap());
     assert!(err.contains("a/last.ckpt") && err.contains("train.init") && err.contains("[model]"), "{err}");
+    // A missing init checkpoint or extra dataset is an error naming the key, not a panic.
+    let missing = config(dir, "m1", &["train.init='nope.ckpt'"]);
+    let err = format!("{:#}", Trainer::new(missing, false).err().unwrap());
+    assert!(err.contains("train.init") && err.contains("nope.ckpt"), "{err}");
+    let missing = config(dir, "m2", &["data.extra=[{ dataset = 'nope' }]"]);
+    let err = format!("{:#}", Trainer::new(missing, false).err().unwrap());
+    assert!(err.contains("data.extra") && err.contains("nope"), "{err}");
 }
