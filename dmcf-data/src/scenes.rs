@@ -150,6 +150,10 @@ pub struct Liquid3d {
     pub min_gravity: f64,
     #[serde(default = "l3_g")]
     pub max_gravity: f64,
+    /// A velocity added to every body's random one (each axis drawn from ±`max_speed`), m/s:
+    /// `[0, 2, 0]` throws the fluid at the ceiling. The default, zero, changes nothing.
+    #[serde(default)]
+    pub throw: [f64; 3],
 }
 fn l3_tiles() -> [usize; 2] {
     [1, 1]
@@ -270,6 +274,9 @@ impl Family {
                     positive("liquid3d", &format!("box_size[{a}]"), b)?;
                 }
                 non_negative("liquid3d", "max_speed", c.max_speed)?;
+                if !c.throw.iter().all(|v| v.is_finite()) {
+                    return Err(bad("liquid3d", "throw", format!("must be finite, got {:?}", c.throw)));
+                }
                 if c.tiles.contains(&0) {
                     return Err(bad("liquid3d", "tiles", format!("must be at least [1, 1], got {:?}", c.tiles)));
                 }
@@ -454,7 +461,13 @@ impl Family {
                         let size: Vec<f64> = (0..3).map(|a| rng.gen_range(0.25..0.6) * b[a]).collect();
                         let lo: Vec<f64> =
                             (0..3).map(|a| origin[a] + rng.gen_range(0.0..(b[a] - size[a]).max(1e-6))).collect();
-                        let v: Vec<f64> = (0..3).map(|_| rng.gen_range(-c.max_speed..c.max_speed)).collect();
+                        // No draw at max_speed = 0 (an empty range): the bodies move at `throw`.
+                        let v: Vec<f64> = (0..3)
+                            .map(|a| {
+                                let r = if c.max_speed > 0.0 { rng.gen_range(-c.max_speed..c.max_speed) } else { 0.0 };
+                                r + c.throw[a]
+                            })
+                            .collect();
                         for p in lattice_block(
                             [lo[0], lo[1], lo[2]],
                             [lo[0] + size[0], lo[1] + size[1], lo[2] + size[2]],
@@ -653,5 +666,28 @@ mod tests {
             let err = Family::Liquid3d(toml::from_str(text).unwrap()).validate().unwrap_err();
             assert!(err.contains(key), "{text}: {err}");
         }
+    }
+
+    #[test]
+    fn liquid3d_throw_adds_to_every_bodys_velocity_and_nothing_else() {
+        let plain: Liquid3d = toml::from_str("box_size = [0.4, 0.5, 0.4]\nmax_gravity = 0.5\nmin_gravity = 0.0").unwrap();
+        let thrown = Liquid3d { throw: [0.5, 2.0, -1.0], ..plain.clone() };
+        for i in 0..10 {
+            let (a, b) = (Family::Liquid3d(plain.clone()).scene(5, i), Family::Liquid3d(thrown.clone()).scene(5, i));
+            assert_eq!(a.pos, b.pos);
+            assert_eq!(a.solver.gravity, b.solver.gravity);
+            assert_eq!(a.vel.len(), b.vel.len());
+            for (u, w) in a.vel.iter().zip(&b.vel) {
+                for k in 0..3 {
+                    assert!((w[k] - u[k] - thrown.throw[k]).abs() < 1e-12, "{u:?} {w:?}");
+                }
+            }
+        }
+        // max_speed = 0: every body moves at exactly `throw` (no empty-range draw).
+        let still = Liquid3d { max_speed: 0.0, ..thrown.clone() };
+        let s = Family::Liquid3d(still).scene(5, 0);
+        assert!(!s.vel.is_empty() && s.vel.iter().all(|v| *v == [0.5, 2.0, -1.0]), "{:?}", &s.vel[..1]);
+        let err = Family::Liquid3d(Liquid3d { throw: [0.0, f64::NAN, 0.0], ..plain }).validate().unwrap_err();
+        assert!(err.contains("throw"), "{err}");
     }
 }
