@@ -13,19 +13,9 @@ ceiling come from training data that never reach it (README, *3D liquid, `-small
 import glob
 import sys
 
-import msgpack
 import numpy as np
-import zstandard
 
-
-def array(a):
-    kind = a[b"type"] if isinstance(a[b"type"], str) else a[b"type"].decode()
-    return np.frombuffer(a[b"data"], dtype=np.dtype(kind)).reshape(a[b"shape"])
-
-
-def frames(path):
-    raw = zstandard.ZstdDecompressor().decompressobj().decompress(open(path, "rb").read())
-    return msgpack.unpackb(raw, raw=False, strict_map_key=False)
+from dataset_file import array, frames
 
 
 for pattern in sys.argv[1:]:

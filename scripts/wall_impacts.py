@@ -17,20 +17,10 @@ particles through the ceiling (README, *3D liquid, `-small`*).
 import argparse
 import glob
 
-import msgpack
 import numpy as np
-import zstandard
 from scipy.spatial import cKDTree
 
-
-def array(a):
-    kind = a[b"type"] if isinstance(a[b"type"], str) else a[b"type"].decode()
-    return np.frombuffer(a[b"data"], dtype=np.dtype(kind)).reshape(a[b"shape"])
-
-
-def frames(path):
-    raw = zstandard.ZstdDecompressor().decompressobj().decompress(open(path, "rb").read())
-    return msgpack.unpackb(raw, raw=False, strict_map_key=False)
+from dataset_file import array, frames
 
 
 def wall_kind(normal_along_gravity):

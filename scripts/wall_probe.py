@@ -24,30 +24,9 @@ import os
 import subprocess
 import tempfile
 
-import msgpack
 import numpy as np
-import zstandard
 
-
-def array(a):
-    kind = a[b"type"] if isinstance(a[b"type"], str) else a[b"type"].decode()
-    return np.frombuffer(a[b"data"], dtype=np.dtype(kind)).reshape(a[b"shape"])
-
-
-def put(a, x):
-    """Replace an array record's contents, keeping its dtype."""
-    kind = a[b"type"] if isinstance(a[b"type"], str) else a[b"type"].decode()
-    x = np.ascontiguousarray(x, dtype=np.dtype(kind))
-    a[b"data"], a[b"shape"] = x.tobytes(), list(x.shape)
-
-
-def load(path):
-    raw = zstandard.ZstdDecompressor().decompressobj().decompress(open(path, "rb").read())
-    return msgpack.unpackb(raw, raw=False, strict_map_key=False)
-
-
-def save(path, frames):
-    open(path, "wb").write(zstandard.ZstdCompressor().compress(msgpack.packb(frames, use_bin_type=True)))
+from dataset_file import array, frames, put, save
 
 
 def first_layer(box, normals, axis, sign):
@@ -73,7 +52,7 @@ def throw(args, f0, tmp, start, velocity, steps):
     subprocess.run([args.dmcf, "rollout", args.config, *checkpoint, "--scene", scene, "--steps", str(steps),
                     "--out", out], check=True, stdout=subprocess.DEVNULL)
     path = [os.path.join(out, p) for p in os.listdir(out) if p.endswith(".msgpack.zst")][0]
-    return np.stack([array(fr["pos"])[0] for fr in load(path)])
+    return np.stack([array(fr["pos"])[0] for fr in frames(path)])
 
 
 def main():
@@ -89,7 +68,7 @@ def main():
                          "front of its first layer, at each speed of --speeds into it")
     ap.add_argument("--dmcf", default="dmcf")
     args = ap.parse_args()
-    f0 = load(args.scene)[0]
+    f0 = frames(args.scene)[0]
     box, normals = array(f0["box"]), array(f0["box_normals"])
     centre = (box.min(axis=0) + box.max(axis=0)) / 2
     walls = [("ceiling", 1, +1), ("side +x", 0, +1), ("floor", 1, -1)]
