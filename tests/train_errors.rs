@@ -77,6 +77,16 @@ fn fine_tuning_starts_from_the_checkpoints_parameters_on_the_extra_scenes_too() 
     let other = config(dir, "bad", &["train.init='a/last.ckpt'", "model.use_acc=true"]);
     let err = format!("{:#}", Trainer::new(other, false).err().unwrap());
     assert!(err.contains("a/last.ckpt") && err.contains("train.init") && err.contains("[model]"), "{err}");
+    // Rotation normalisation changes what the parameters are fed, not which there are: a
+    // fine-tuning may switch it (to learn every wall without it), a resumed run may not.
+    let renorm = config(dir, "rn", &["train.init='a/last.ckpt'", "model.rotation_normalisation=true"]);
+    let rn = Trainer::new(renorm, false).unwrap();
+    let started = probe(&burn::module::Module::valid(&rn.model), dir, 3);
+    assert!(same(&started, &trained), "gravity along -y: the normalisation is the identity");
+    let mut resumed = config(dir, "a", &["model.rotation_normalisation=true"]);
+    resumed.train.steps = 20;
+    let err = format!("{:#}", Trainer::new(resumed, true).err().unwrap());
+    assert!(err.contains("resume") && err.contains("[model]"), "{err}");
     // A missing init checkpoint or extra dataset is an error naming the key, not a panic.
     let missing = config(dir, "m1", &["train.init='nope.ckpt'"]);
     let err = format!("{:#}", Trainer::new(missing, false).err().unwrap());

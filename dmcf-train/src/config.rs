@@ -147,6 +147,12 @@ pub struct TrainSection {
     /// Random rotation about the gravity axis (3D augmentation).
     #[serde(default)]
     pub rotate: bool,
+    /// Random rotation of the whole scene (fluid, boundary, normals and gravity), uniform over
+    /// all 3D rotations: every wall of the box meets gravity, not just the floor. Only with
+    /// `[model] rotation_normalisation = false` (the normalisation would undo it) and in 3D;
+    /// it replaces `rotate`.
+    #[serde(default)]
+    pub rotate_any: bool,
     /// Seed of everything random in training.
     #[serde(default)]
     pub seed: u64,
@@ -374,6 +380,14 @@ impl TrainConfig {
         }
         if t.checkpoint_every == 0 {
             return Err("train.checkpoint_every: must be at least 1".into());
+        }
+        if t.rotate_any && self.model.rotation_normalisation {
+            return Err("train.rotate_any: needs [model] rotation_normalisation = false, \
+                        which would rotate every scene back to gravity along -y"
+                .into());
+        }
+        if t.rotate_any && self.model.active_axes().len() != 3 {
+            return Err("train.rotate_any: only for 3D models (it turns the scene out of its plane)".into());
         }
         Ok(())
     }

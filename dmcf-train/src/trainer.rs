@@ -15,6 +15,7 @@ use anyhow::{bail, Context, Result};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
+use dmcf_core::network::rotation::{rotate_points, Rotation};
 use dmcf_core::simulator::{first_non_finite, host_points, rollout, step, tensor_points, Scene};
 use dmcf_core::Network;
 use dmcf_data::metrics::{max_density_deviation, mean_distance};
@@ -50,8 +51,8 @@ struct SamplePlan {
     warmup: usize,
     /// Start frame.
     start: usize,
-    /// Rotation about the gravity axis, radians.
-    angle: f32,
+    /// Rotation of the scene (`rotate`: about y; `rotate_any`: any; else the identity).
+    rotation: Rotation,
     /// Jitter draws, one per particle and active axis (empty: no jitter), metres.
     jitter: Vec<f32>,
 }
@@ -70,10 +71,28 @@ pub struct Trainer {
     worker_devices: Vec<Device>,
 }
 
-/// Loading `ck` (read from `path`) into the config's network needs the same `[model]`; `why`
-/// names what loads it (`resume`, `train.init`).
-fn same_model(ck: &checkpoint::Loaded, cfg: &TrainConfig, path: &std::path::Path, why: &str) -> Result<()> {
-    if ck.meta.model != cfg.model_table {
+/// `[model]` keys that change what the parameters are fed, not which parameters there are: a
+/// fine-tuning (`train.init`) may change them, e.g. to learn every wall without rotation
+/// normalisation from a network that had it.
+const INIT_MAY_CHANGE: &[&str] = &["rotation_normalisation"];
+
+/// Loading `ck` (read from `path`) into the config's network needs the same `[model]` (but for
+/// the keys in `may_change`); `why` names what loads it (`resume`, `train.init`).
+fn same_model(
+    ck: &checkpoint::Loaded,
+    cfg: &TrainConfig,
+    path: &std::path::Path,
+    why: &str,
+    may_change: &[&str],
+) -> Result<()> {
+    let without = |t: &toml::Table| {
+        let mut t = t.clone();
+        for k in may_change {
+            t.remove(*k);
+        }
+        t
+    };
+    if without(&ck.meta.model) != without(&cfg.model_table) {
         bail!(
             "{}: the checkpoint's [model] ({}) differs from the config's ({}); {why} needs the same model",
             path.display(),
@@ -136,7 +155,7 @@ impl Trainer {
         if resume {
             let path = cfg.train.out.join("last.ckpt");
             let ck = checkpoint::load(&path)?;
-            same_model(&ck, &cfg, &path, "resume")?;
+            same_model(&ck, &cfg, &path, "resume", &[])?;
             model = ck.model(model)?;
             optim = ck.optimizer(optim)?;
             step = ck.meta.step;
@@ -145,7 +164,7 @@ impl Trainer {
         } else {
             if let Some(path) = &cfg.train.init {
                 let ck = checkpoint::load(path).with_context(|| format!("{}: train.init", cfg.file.display()))?;
-                same_model(&ck, &cfg, path, "train.init")?;
+                same_model(&ck, &cfg, path, "train.init", INIT_MAY_CHANGE)?;
                 model = ck.model(model)?;
             }
             archive_previous_run(&cfg.train.out)?;
@@ -175,14 +194,20 @@ impl Trainer {
         }
         let warmup = rng.gen_range(0..=wmax).min(frames - 1 - len);
         let start = rng.gen_range(0..=frames - 1 - len - warmup);
-        let angle = if t.rotate { rng.gen_range(0.0..std::f32::consts::TAU) } else { 0.0 };
+        let rotation = if t.rotate_any {
+            random_rotation(rng)
+        } else if t.rotate {
+            rotation_about_y(rng.gen_range(0.0..std::f32::consts::TAU))
+        } else {
+            IDENTITY
+        };
         let mut jitter = Vec::new();
         if t.jitter > 0.0 {
             let normal = Normal::new(0.0f32, t.jitter).expect("positive σ");
             let axes = self.cfg.model.active_axes().len();
             jitter = (0..sd.frames[start].pos.len() * axes).map(|_| normal.sample(rng)).collect();
         }
-        Ok(SamplePlan { scene, warmup, start, angle, jitter })
+        Ok(SamplePlan { scene, warmup, start, rotation, jitter })
     }
 
     /// The loss of one batch element (`[1]`, weighted mean over its T frames) through `model`,
@@ -198,8 +223,8 @@ impl Trainer {
         let t = &self.cfg.train;
         let sd = &self.train[plan.scene];
         let (start, w, len) = (plan.start, plan.warmup, weights.len());
-        let scene = rotate_scene(&sd.scene, plan.angle);
-        let rot = |p: &[P3]| rotate_y(p, plan.angle);
+        let scene = rotate_scene(&sd.scene, &plan.rotation);
+        let rot = |p: &[P3]| rotate_points(&plan.rotation, p);
 
         // Warm-up without gradients.
         let mut pos = rot(&sd.frames[start].pos);
@@ -539,20 +564,33 @@ fn log_records_up_to(text: &str, step: usize) -> std::result::Result<String, (us
     Ok(kept)
 }
 
+const IDENTITY: Rotation = Rotation([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+
 /// Rotation about y (the gravity axis) by `angle` radians.
-pub fn rotate_y(p: &[P3], angle: f32) -> Vec<P3> {
-    if angle == 0.0 {
-        return p.to_vec();
-    }
+pub fn rotation_about_y(angle: f32) -> Rotation {
     let (s, c) = angle.sin_cos();
-    p.iter().map(|q| [c * q[0] + s * q[2], q[1], -s * q[0] + c * q[2]]).collect()
+    Rotation([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 }
 
-fn rotate_scene(scene: &Scene, angle: f32) -> Scene {
+/// A rotation drawn uniformly over SO(3): the unit quaternion of four standard normal draws
+/// (its direction is uniform on the 3-sphere, which covers SO(3) twice, evenly).
+pub fn random_rotation(rng: &mut impl Rng) -> Rotation {
+    let q: [f64; 4] = std::array::from_fn(|_| rng.sample::<f64, _>(rand_distr::StandardNormal));
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+    let [w, x, y, z] = q.map(|v| v / n);
+    let m = [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ];
+    Rotation(m.map(|r| r.map(|v| v as f32)))
+}
+
+fn rotate_scene(scene: &Scene, r: &Rotation) -> Scene {
     Scene {
-        boundary: rotate_y(&scene.boundary, angle),
-        normals: rotate_y(&scene.normals, angle),
-        gravity: rotate_y(&[scene.gravity], angle)[0],
+        boundary: rotate_points(r, &scene.boundary),
+        normals: rotate_points(r, &scene.normals),
+        gravity: r.apply(&scene.gravity),
     }
 }
 
@@ -615,12 +653,68 @@ mod tests {
     #[test]
     fn rotation_about_gravity_keeps_heights_and_distances() {
         let p = vec![[1.0f32, 2.0, 0.5], [-0.3, 0.1, 0.7]];
-        let q = rotate_y(&p, 1.234);
+        let q = rotate_points(&rotation_about_y(1.234), &p);
         for (a, b) in p.iter().zip(&q) {
             assert_eq!(a[1], b[1]);
             assert!(((a[0] * a[0] + a[2] * a[2]) - (b[0] * b[0] + b[2] * b[2])).abs() < 1e-6);
         }
         let d = |u: &[f32; 3], v: &[f32; 3]| (0..3).map(|k| (u[k] - v[k]).powi(2)).sum::<f32>();
         assert!((d(&p[0], &p[1]) - d(&q[0], &q[1])).abs() < 1e-5);
+    }
+
+    /// Random rotations are proper (orthonormal, det +1) and send gravity every way: over 4000
+    /// draws the image of −y averages to ~0 (σ of each component ≈ 1/√(3·4000) ≈ 0.009) and
+    /// lands within 30° of each of the six axis directions about as often as a uniform
+    /// direction does (the cap's share of the sphere, (1 − cos 30°)/2 = 6.7 %, σ ≈ 0.4 %).
+    #[test]
+    fn random_rotations_are_proper_and_uniform() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let n = 4000;
+        let mut mean = [0.0f64; 3];
+        let mut near = [0usize; 6];
+        for _ in 0..n {
+            let r = random_rotation(&mut rng);
+            let m = r.0.map(|row| row.map(|v| v as f64));
+            for i in 0..3 {
+                for j in 0..3 {
+                    let dot: f64 = (0..3).map(|k| m[i][k] * m[j][k]).sum();
+                    assert!((dot - if i == j { 1.0 } else { 0.0 }).abs() < 1e-5, "R Rᵀ = I: {m:?}");
+                }
+            }
+            let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+            assert!((det - 1.0).abs() < 1e-5, "a rotation, not a reflection: det {det}");
+            let g = r.apply(&[0.0, -1.0, 0.0]);
+            for k in 0..3 {
+                mean[k] += g[k] as f64 / n as f64;
+                if g[k] as f64 > 30f64.to_radians().cos() {
+                    near[2 * k] += 1;
+                }
+                if (-g[k] as f64) > 30f64.to_radians().cos() {
+                    near[2 * k + 1] += 1;
+                }
+            }
+        }
+        assert!(mean.iter().all(|m| m.abs() < 0.05), "mean image of -y: {mean:?}");
+        for c in near {
+            let f = c as f64 / n as f64;
+            assert!((f - 0.067).abs() < 0.015, "fraction within 30 degrees of an axis direction: {f} ({near:?})");
+        }
+    }
+
+    #[test]
+    fn rotate_any_needs_3d_and_no_rotation_normalisation() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("c.toml");
+        let write = |model: &str| {
+            std::fs::write(&p, format!("[data]\ndataset = 'ds'\n[model]\n{model}\n[train]\nrotate_any = true\n")).unwrap();
+            crate::config::TrainConfig::from_file(&p, &[])
+        };
+        let e = write("preset = 'liquid3d'\nrotation_normalisation = true").unwrap_err().to_string();
+        assert!(e.contains("train.rotate_any") && e.contains("rotation_normalisation") && e.contains("c.toml"), "{e}");
+        let e = write("preset = 'column1d'\nrotation_normalisation = false").unwrap_err().to_string();
+        assert!(e.contains("train.rotate_any") && e.contains("3D"), "{e}");
+        let c = write("preset = 'liquid3d'\nrotation_normalisation = false").unwrap();
+        assert!(c.train.rotate_any);
     }
 }
