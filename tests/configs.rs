@@ -60,11 +60,12 @@ fn train_configs_parse_and_name_existing_generators() {
         for g in gens {
             GenerateConfig::from_file(&g).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         }
-        // A fine-tuning run starts from a committed checkpoint of the same model.
+        // A fine-tuning run starts from a committed checkpoint of the same model (but for what
+        // `train.init` may change, e.g. rotation normalisation).
         if let Some(init) = &cfg.train.init {
             let ck =
                 dmcf_train::checkpoint::load(init).unwrap_or_else(|e| panic!("{}: train.init: {e:#}", f.display()));
-            assert_eq!(ck.meta.model, cfg.model_table, "{}: train.init has another [model]", f.display());
+            dmcf_train::trainer::check_init(&ck, &cfg, init).unwrap_or_else(|e| panic!("{}: {e:#}", f.display()));
         }
     }
 }

@@ -103,6 +103,11 @@ fn same_model(
     Ok(())
 }
 
+/// Whether `ck` (read from `path`) can start a fine-tuning (`train.init`) of the config's network.
+pub fn check_init(ck: &checkpoint::Loaded, cfg: &TrainConfig, path: &std::path::Path) -> Result<()> {
+    same_model(ck, cfg, path, "train.init", INIT_MAY_CHANGE)
+}
+
 /// The autodiff device of `[train] backend` (an error naming the config when that backend is
 /// not compiled in).
 pub fn train_device(cfg: &TrainConfig) -> Result<Device> {
@@ -164,7 +169,7 @@ impl Trainer {
         } else {
             if let Some(path) = &cfg.train.init {
                 let ck = checkpoint::load(path).with_context(|| format!("{}: train.init", cfg.file.display()))?;
-                same_model(&ck, &cfg, path, "train.init", INIT_MAY_CHANGE)?;
+                check_init(&ck, &cfg, path)?;
                 model = ck.model(model)?;
             }
             archive_previous_run(&cfg.train.out)?;
