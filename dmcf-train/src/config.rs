@@ -153,6 +153,11 @@ pub struct TrainSection {
     /// it replaces `rotate`.
     #[serde(default)]
     pub rotate_any: bool,
+    /// Random rotation of the whole scene among the 24 that map the coordinate axes onto
+    /// themselves (the cube's): an axis-aligned box stays axis-aligned and each of its walls
+    /// faces every direction the floor does. Same conditions as `rotate_any`.
+    #[serde(default)]
+    pub rotate_cube: bool,
     /// Seed of everything random in training.
     #[serde(default)]
     pub seed: u64,
@@ -381,13 +386,23 @@ impl TrainConfig {
         if t.checkpoint_every == 0 {
             return Err("train.checkpoint_every: must be at least 1".into());
         }
-        if t.rotate_any && self.model.rotation_normalisation {
-            return Err("train.rotate_any: needs [model] rotation_normalisation = false, \
-                        which would rotate every scene back to gravity along -y"
-                .into());
+        let chosen: Vec<&str> = [("rotate", t.rotate), ("rotate_any", t.rotate_any), ("rotate_cube", t.rotate_cube)]
+            .into_iter()
+            .filter_map(|(k, on)| on.then_some(k))
+            .collect();
+        if chosen.len() > 1 {
+            return Err(format!("train.{}: choose one rotation of the training scenes", chosen.join(" / train.")));
         }
-        if t.rotate_any && self.model.active_axes().len() != 3 {
-            return Err("train.rotate_any: only for 3D models (it turns the scene out of its plane)".into());
+        for key in chosen.iter().filter(|k| **k != "rotate") {
+            if self.model.rotation_normalisation {
+                return Err(format!(
+                    "train.{key}: needs [model] rotation_normalisation = false, \
+                     which would rotate every scene back to gravity along -y"
+                ));
+            }
+            if self.model.active_axes().len() != 3 {
+                return Err(format!("train.{key}: only for 3D models (it turns the scene out of its plane)"));
+            }
         }
         Ok(())
     }

@@ -51,7 +51,8 @@ struct SamplePlan {
     warmup: usize,
     /// Start frame.
     start: usize,
-    /// Rotation of the scene (`rotate`: about y; `rotate_any`: any; else the identity).
+    /// Rotation of the scene (`rotate`: about y; `rotate_any`: any; `rotate_cube`: one of the
+    /// cube's 24; else the identity).
     rotation: Rotation,
     /// Jitter draws, one per particle and active axis (empty: no jitter), metres.
     jitter: Vec<f32>,
@@ -201,6 +202,8 @@ impl Trainer {
         let start = rng.gen_range(0..=frames - 1 - len - warmup);
         let rotation = if t.rotate_any {
             random_rotation(rng)
+        } else if t.rotate_cube {
+            cube_rotations()[rng.gen_range(0..24)]
         } else if t.rotate {
             rotation_about_y(rng.gen_range(0.0..std::f32::consts::TAU))
         } else {
@@ -591,6 +594,29 @@ pub fn random_rotation(rng: &mut impl Rng) -> Rotation {
     Rotation(m.map(|r| r.map(|v| v as f32)))
 }
 
+/// The 24 rotations that map the coordinate axes onto themselves: the signed permutation
+/// matrices of determinant +1.
+pub fn cube_rotations() -> Vec<Rotation> {
+    let perms = [[0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1], [2, 1, 0], [1, 0, 2]];
+    let mut out = Vec::with_capacity(24);
+    for (i, perm) in perms.iter().enumerate() {
+        // The first three are even permutations, the last three odd.
+        let parity = if i < 3 { 1.0 } else { -1.0 };
+        for signs in 0..8u32 {
+            let sign = |k: usize| if signs >> k & 1 == 1 { -1.0f32 } else { 1.0 };
+            if sign(0) * sign(1) * sign(2) != parity {
+                continue;
+            }
+            let mut m = [[0.0f32; 3]; 3];
+            for (row, &col) in perm.iter().enumerate() {
+                m[row][col] = sign(row);
+            }
+            out.push(Rotation(m));
+        }
+    }
+    out
+}
+
 fn rotate_scene(scene: &Scene, r: &Rotation) -> Scene {
     Scene {
         boundary: rotate_points(r, &scene.boundary),
@@ -707,6 +733,34 @@ mod tests {
         }
     }
 
+    /// 24 distinct proper rotations, each a signed permutation, closed under composition, and
+    /// between them they turn -y into each of the six axis directions four times.
+    #[test]
+    fn the_cube_has_24_rotations_that_send_gravity_to_each_wall() {
+        let rs = cube_rotations();
+        assert_eq!(rs.len(), 24);
+        let mul = |a: &Rotation, b: &Rotation| {
+            Rotation(std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a.0[i][k] * b.0[k][j]).sum())))
+        };
+        for (i, a) in rs.iter().enumerate() {
+            let m = a.0;
+            let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+            assert_eq!(det, 1.0, "{m:?}");
+            assert!(rs[..i].iter().all(|b| b != a), "distinct");
+            for b in &rs {
+                assert!(rs.contains(&mul(a, b)), "closed under composition");
+            }
+        }
+        let mut hits = std::collections::HashMap::new();
+        for r in &rs {
+            let g = r.apply(&[0.0, -1.0, 0.0]);
+            *hits.entry(g.map(|v| v as i32)).or_insert(0) += 1;
+        }
+        assert_eq!(hits.len(), 6, "{hits:?}");
+        assert!(hits.values().all(|&n| n == 4), "{hits:?}");
+    }
+
     #[test]
     fn rotate_any_needs_3d_and_no_rotation_normalisation() {
         let d = tempfile::tempdir().unwrap();
@@ -721,5 +775,13 @@ mod tests {
         assert!(e.contains("train.rotate_any") && e.contains("3D"), "{e}");
         let c = write("preset = 'liquid3d'\nrotation_normalisation = false").unwrap();
         assert!(c.train.rotate_any);
+        std::fs::write(
+            &p,
+            "[data]\ndataset = 'ds'\n[model]\npreset = 'liquid3d'\nrotation_normalisation = false\n\
+             [train]\nrotate_any = true\nrotate_cube = true\n",
+        )
+        .unwrap();
+        let e = crate::config::TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        assert!(e.contains("rotate_any") && e.contains("rotate_cube") && e.contains("choose one"), "{e}");
     }
 }
