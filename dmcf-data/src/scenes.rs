@@ -670,7 +670,8 @@ mod tests {
 
     #[test]
     fn liquid3d_throw_adds_to_every_bodys_velocity_and_nothing_else() {
-        let plain: Liquid3d = toml::from_str("box_size = [0.4, 0.5, 0.4]\nmax_gravity = 0.5\nmin_gravity = 0.0").unwrap();
+        let plain: Liquid3d =
+            toml::from_str("box_size = [0.4, 0.5, 0.4]\nmax_gravity = 0.5\nmin_gravity = 0.0").unwrap();
         let thrown = Liquid3d { throw: [0.5, 2.0, -1.0], ..plain.clone() };
         for i in 0..10 {
             let (a, b) = (Family::Liquid3d(plain.clone()).scene(5, i), Family::Liquid3d(thrown.clone()).scene(5, i));

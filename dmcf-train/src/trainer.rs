@@ -693,6 +693,11 @@ mod tests {
         assert!((d(&p[0], &p[1]) - d(&q[0], &q[1])).abs() < 1e-5);
     }
 
+    fn det3(m: &[[f64; 3]; 3]) -> f64 {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    }
+
     /// Random rotations are proper (orthonormal, det +1) and send gravity every way: over 4000
     /// draws the image of −y averages to ~0 (σ of each component ≈ 1/√(3·4000) ≈ 0.009) and
     /// lands within 30° of each of the six axis directions about as often as a uniform
@@ -712,8 +717,7 @@ mod tests {
                     assert!((dot - if i == j { 1.0 } else { 0.0 }).abs() < 1e-5, "R Rᵀ = I: {m:?}");
                 }
             }
-            let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+            let det = det3(&m);
             assert!((det - 1.0).abs() < 1e-5, "a rotation, not a reflection: det {det}");
             let g = r.apply(&[0.0, -1.0, 0.0]);
             for k in 0..3 {
@@ -743,10 +747,8 @@ mod tests {
             Rotation(std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a.0[i][k] * b.0[k][j]).sum())))
         };
         for (i, a) in rs.iter().enumerate() {
-            let m = a.0;
-            let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
-            assert_eq!(det, 1.0, "{m:?}");
+            let m = a.0.map(|row| row.map(|v| v as f64));
+            assert_eq!(det3(&m), 1.0, "{m:?}");
             assert!(rs[..i].iter().all(|b| b != a), "distinct");
             for b in &rs {
                 assert!(rs.contains(&mul(a, b)), "closed under composition");
@@ -766,7 +768,8 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("c.toml");
         let write = |model: &str| {
-            std::fs::write(&p, format!("[data]\ndataset = 'ds'\n[model]\n{model}\n[train]\nrotate_any = true\n")).unwrap();
+            std::fs::write(&p, format!("[data]\ndataset = 'ds'\n[model]\n{model}\n[train]\nrotate_any = true\n"))
+                .unwrap();
             crate::config::TrainConfig::from_file(&p, &[])
         };
         let e = write("preset = 'liquid3d'\nrotation_normalisation = true").unwrap_err().to_string();
