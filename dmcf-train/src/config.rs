@@ -150,7 +150,7 @@ pub struct TrainSection {
     /// Random rotation of the whole scene (fluid, boundary, normals and gravity), uniform over
     /// all 3D rotations: every wall of the box meets gravity, not just the floor. Only with
     /// `[model] rotation_normalisation = false` (the normalisation would undo it) and in 3D;
-    /// it replaces `rotate`.
+    /// one of `rotate`, `rotate_any`, `rotate_cube` at most.
     #[serde(default)]
     pub rotate_any: bool,
     /// Random rotation of the whole scene among the 24 that map the coordinate axes onto
