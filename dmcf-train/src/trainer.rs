@@ -200,15 +200,7 @@ impl Trainer {
         }
         let warmup = rng.gen_range(0..=wmax).min(frames - 1 - len);
         let start = rng.gen_range(0..=frames - 1 - len - warmup);
-        let rotation = if t.rotate_any {
-            random_rotation(rng)
-        } else if t.rotate_cube {
-            cube_rotations()[rng.gen_range(0..24)]
-        } else if t.rotate {
-            rotation_about_y(rng.gen_range(0.0..std::f32::consts::TAU))
-        } else {
-            IDENTITY
-        };
+        let rotation = draw_rotation(t, rng);
         let mut jitter = Vec::new();
         if t.jitter > 0.0 {
             let normal = Normal::new(0.0f32, t.jitter).expect("positive σ");
@@ -574,6 +566,20 @@ fn log_records_up_to(text: &str, step: usize) -> std::result::Result<String, (us
 
 const IDENTITY: Rotation = Rotation([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
 
+/// The rotation of one training scene that `[train]` asks for (`rotate`, `rotate_any`,
+/// `rotate_cube`; none: the identity, drawing nothing).
+fn draw_rotation(t: &crate::config::TrainSection, rng: &mut impl Rng) -> Rotation {
+    if t.rotate_any {
+        random_rotation(rng)
+    } else if t.rotate_cube {
+        cube_rotations()[rng.gen_range(0..24)]
+    } else if t.rotate {
+        rotation_about_y(rng.gen_range(0.0..std::f32::consts::TAU))
+    } else {
+        IDENTITY
+    }
+}
+
 /// Rotation about y (the gravity axis) by `angle` radians.
 pub fn rotation_about_y(angle: f32) -> Rotation {
     let (s, c) = angle.sin_cos();
@@ -761,6 +767,32 @@ mod tests {
         }
         assert_eq!(hits.len(), 6, "{hits:?}");
         assert!(hits.values().all(|&n| n == 4), "{hits:?}");
+    }
+
+    /// Each `[train]` rotation key gives its kind of rotation: none the identity, `rotate` one
+    /// that keeps y, `rotate_cube` one of the cube's (sending gravity to every axis direction
+    /// over 200 draws), `rotate_any` one that sends gravity off the axes.
+    #[test]
+    fn each_rotation_key_draws_its_kind_of_rotation() {
+        let section = |text: &str| toml::from_str::<crate::config::TrainSection>(text).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let draws = |t: &crate::config::TrainSection, rng: &mut ChaCha8Rng| {
+            (0..200).map(|_| draw_rotation(t, rng).apply(&[0.0, -1.0, 0.0])).collect::<Vec<_>>()
+        };
+        assert!(draws(&section(""), &mut rng).iter().all(|g| *g == [0.0, -1.0, 0.0]));
+        assert!(draws(&section("rotate = true"), &mut rng).iter().all(|g| (g[1] + 1.0).abs() < 1e-6));
+        let cube = cube_rotations();
+        let t = section("rotate_cube = true");
+        let mut seen = std::collections::HashSet::new();
+        for _ in 0..200 {
+            let r = draw_rotation(&t, &mut rng);
+            assert!(cube.contains(&r));
+            seen.insert(r.apply(&[0.0, -1.0, 0.0]).map(|v| v as i32));
+        }
+        assert_eq!(seen.len(), 6, "gravity along every axis direction: {seen:?}");
+        let off_axis =
+            draws(&section("rotate_any = true"), &mut rng).iter().filter(|g| g.iter().all(|v| v.abs() < 0.9)).count();
+        assert!(off_axis > 100, "{off_axis} of 200 off the axes");
     }
 
     #[test]
