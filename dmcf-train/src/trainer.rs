@@ -564,8 +564,6 @@ fn log_records_up_to(text: &str, step: usize) -> std::result::Result<String, (us
     Ok(kept)
 }
 
-const IDENTITY: Rotation = Rotation([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
-
 /// The rotation of one training scene that `[train]` asks for (`rotate`, `rotate_any`,
 /// `rotate_cube`; none: the identity, drawing nothing).
 fn draw_rotation(t: &crate::config::TrainSection, rng: &mut impl Rng) -> Rotation {
@@ -576,7 +574,7 @@ fn draw_rotation(t: &crate::config::TrainSection, rng: &mut impl Rng) -> Rotatio
     } else if t.rotate {
         rotation_about_y(rng.gen_range(0.0..std::f32::consts::TAU))
     } else {
-        IDENTITY
+        Rotation::IDENTITY
     }
 }
 

@@ -11,6 +11,8 @@ use crate::neighbors::Point;
 pub struct Rotation(pub [[f32; 3]; 3]);
 
 impl Rotation {
+    pub const IDENTITY: Rotation = Rotation([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+
     pub fn transpose(&self) -> Rotation {
         let m = self.0;
         Rotation(std::array::from_fn(|i| std::array::from_fn(|j| m[j][i])))
@@ -18,7 +20,7 @@ impl Rotation {
 
     /// Exactly the identity (rotating by it changes nothing).
     pub fn is_identity(&self) -> bool {
-        self.0 == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        *self == Rotation::IDENTITY
     }
 
     pub fn apply(&self, p: &Point) -> Point {
@@ -33,9 +35,9 @@ pub fn rotation_to_minus_y(gravity: [f32; 3]) -> Rotation {
     let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     let g = gravity.map(|v| v as f64);
     let gn = norm(g);
-    let identity = [[1.0f32, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let identity = Rotation::IDENTITY.0;
     if gn < 1e-9 {
-        return Rotation(identity);
+        return Rotation::IDENTITY;
     }
     let a = g.map(|v| v / gn);
     let b = [0.0, -1.0, 0.0];
