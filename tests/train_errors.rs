@@ -5,6 +5,7 @@
 mod common;
 
 use common::train_data::{config, dataset};
+use dmcf_train::config::TrainConfig;
 use dmcf_train::trainer::Trainer;
 
 #[test]
@@ -83,6 +84,12 @@ fn fine_tuning_starts_from_the_checkpoints_parameters_on_the_extra_scenes_too() 
     let rn = Trainer::new(renorm, false).unwrap();
     let started = probe(&burn::module::Module::valid(&rn.model), dir, 3);
     assert!(same(&started, &trained), "gravity along -y: the normalisation is the identity");
+    // So does the frame of weightless scenes.
+    let frame = config(dir, "wf", &["train.init='a/last.ckpt'", "model.weightless_frame='velocity'"]);
+    assert!(Trainer::new(frame, false).is_ok(), "train.init may change model.weightless_frame");
+    let err = TrainConfig::from_file(&dir.join("wf.toml"), &["model.weightless_frame='sideways'".into()]).unwrap_err();
+    let err = format!("{err:#}");
+    assert!(err.contains("wf.toml") && err.contains("model.weightless_frame:") && err.contains("sideways"), "{err}");
     let mut resumed = config(dir, "a", &["model.rotation_normalisation=true"]);
     resumed.train.steps = 20;
     let err = format!("{:#}", Trainer::new(resumed, true).err().unwrap());

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use dmcf_core::device::BackendKind;
+use dmcf_core::network::config::from_toml_table;
 use dmcf_core::network::NetworkConfig;
 use serde::{Deserialize, Serialize};
 
@@ -328,11 +329,10 @@ impl TrainConfig {
         for o in overrides {
             apply_override(&mut table, o).map_err(e)?;
         }
-        let raw: RawFile = toml::Value::Table(table).try_into().map_err(|x: toml::de::Error| e(x.to_string()))?;
+        let raw: RawFile = from_toml_table(table).map_err(|(key, msg)| e(format!("{key}: {msg}")))?;
         let model = NetworkConfig::from_table(raw.model.clone()).map_err(|x| e(x.to_string()))?;
-        let train: TrainSection = toml::Value::Table(raw.train.unwrap_or_default())
-            .try_into()
-            .map_err(|x: toml::de::Error| e(format!("[train]: {x}")))?;
+        let train: TrainSection =
+            from_toml_table(raw.train.unwrap_or_default()).map_err(|(key, msg)| e(format!("train.{key}: {msg}")))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut data = raw.data;
         if let Some(d) = &mut data {
@@ -438,6 +438,13 @@ mod tests {
         let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[evall]\n");
         let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
         assert!(msg.contains("evall"), "{msg}");
+        // A wrong value names its key (with its section), not only the value.
+        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nsteps = 'many'\n");
+        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        assert!(msg.contains("train.steps:") && msg.contains("c.toml"), "{msg}");
+        let (_d, p) = write("[data]\ndataset = 3\n[model]\npreset = 'column1d'\n");
+        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        assert!(msg.contains("data.dataset:") && msg.contains("c.toml"), "{msg}");
     }
 
     #[test]

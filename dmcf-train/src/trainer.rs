@@ -75,7 +75,7 @@ pub struct Trainer {
 /// `[model]` keys that change what the parameters are fed, not which parameters there are: a
 /// fine-tuning (`train.init`) may change them, e.g. to learn every wall without rotation
 /// normalisation from a network that had it.
-const INIT_MAY_CHANGE: &[&str] = &["rotation_normalisation"];
+const INIT_MAY_CHANGE: &[&str] = &["rotation_normalisation", "weightless_frame"];
 
 /// Loading `ck` (read from `path`) into the config's network needs the same `[model]` (but for
 /// the keys in `may_change`); `why` names what loads it (`resume`, `train.init`).

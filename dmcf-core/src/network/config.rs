@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::filter::{CoordinateMapping, Interpolation, Window};
 use crate::integrator::Integrator;
+use crate::network::rotation::WeightlessFrame;
 
 /// Which network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -57,6 +58,18 @@ impl Preset {
     pub fn from_name(name: &str) -> Option<Preset> {
         toml::Value::String(name.into()).try_into().ok()
     }
+}
+
+/// Deserialises a TOML table; the error is `(key, message)`, the key being the dotted path of
+/// the value that failed (an unknown key, an unknown variant, a wrong type: `radii[1]`).
+pub fn from_toml_table<T: serde::de::DeserializeOwned>(table: toml::Table) -> Result<T, (String, String)> {
+    serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+        let path = e.path().to_string();
+        let msg = e.inner().message().to_string();
+        // A failure at the top (no path) can only name its key in the message.
+        let key = if path.is_empty() || path == "." { msg.split('`').nth(1).unwrap_or("?").to_string() } else { path };
+        (key, msg)
+    })
 }
 
 fn yes() -> bool {
@@ -112,6 +125,9 @@ pub struct NetworkConfig {
     /// Rotate inputs so gravity points to −y, outputs back (scenes with varying gravity).
     #[serde(default)]
     pub rotation_normalisation: bool,
+    /// The frame of the normalisation when gravity is exactly zero (`world` or `velocity`).
+    #[serde(default)]
+    pub weightless_frame: WeightlessFrame,
     /// Add the gravity vector to the fluid features.
     #[serde(default)]
     pub use_acc: bool,
@@ -181,11 +197,7 @@ impl NetworkConfig {
         for (k, v) in table {
             merged.insert(k, v);
         }
-        let cfg: NetworkConfig = toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| {
-            let msg = e.message().to_string();
-            let key = msg.split('`').nth(1).unwrap_or("?").to_string();
-            err(&key, msg)
-        })?;
+        let cfg: NetworkConfig = from_toml_table(merged).map_err(|(key, msg)| err(&key, msg))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -304,5 +316,16 @@ mod tests {
         assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "strides");
         let t: toml::Table = "preset = 'liquid4d'".parse().unwrap();
         assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "preset");
+        // A wrong value names its key, not the value (an unknown variant, a wrong type).
+        let t: toml::Table = "preset = 'liquid3d'\nweightless_frame = 'sideways'".parse().unwrap();
+        let e = NetworkConfig::from_table(t).unwrap_err();
+        assert_eq!(e.key, "weightless_frame", "{e}");
+        assert!(e.message.contains("sideways") && e.message.contains("velocity"), "{e}");
+        let t: toml::Table = "preset = 'liquid3d'\ndt = 'fast'".parse().unwrap();
+        assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "dt");
+        let t: toml::Table = "preset = 'liquid3d'\nradii = [0.1, 'x']".parse().unwrap();
+        assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "radii[1]");
+        let t: toml::Table = "preset = 'liquid3d'\nweightless_frame = 'velocity'".parse().unwrap();
+        assert_eq!(NetworkConfig::from_table(t).unwrap().weightless_frame, WeightlessFrame::Velocity);
     }
 }

@@ -19,7 +19,7 @@ use crate::graph::StepGraph;
 use crate::network::config::{NetworkConfig, Variant};
 use crate::network::dlf::bias_rows;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
-use crate::network::rotation::{rotate_points, rotate_tensor, rotation_to_minus_y};
+use crate::network::rotation::{mean_row, normalising_rotation, rotate_points, rotate_tensor};
 use crate::network::skips::Skips;
 use crate::network::work::Work;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
@@ -147,10 +147,10 @@ impl HierNet {
         let device = graph.device().clone();
         let n = input.pos_star.len();
 
-        // Rotation normalisation: gravity to −y.
+        // Rotation normalisation: gravity to −y (weightless: the configured frame).
         let rot = cfg
             .rotation_normalisation
-            .then(|| rotation_to_minus_y(input.gravity))
+            .then(|| normalising_rotation(input.gravity, cfg.weightless_frame, || mean_row(&input.vel_star)))
             .filter(|r| !(skips.identity_rotation && r.is_identity()));
         let (pos, bnd, normals, vel) = match &rot {
             Some(r) => (

@@ -16,6 +16,7 @@ use burn::tensor::TensorData;
 
 pub use config::{BoundaryFeatures, NetworkConfig, NetworkConfigError, Preset, Variant};
 pub use input::{NetworkError, StepInput, StepOutput};
+pub use rotation::WeightlessFrame;
 pub use skips::Skips;
 
 use crate::graph::StepGraph;
@@ -502,6 +503,42 @@ mod tests {
                 assert!((c[k][ax] - a[i][ax]).abs() <= 1e-5 * scale, "permutation changed particle {i}");
             }
         }
+    }
+
+    /// A weightless step in the `velocity` frame is the `world`-frame step of the scene turned so
+    /// that its mean velocity points to −y, turned back (to 1e-5 of max |Δx|); without walls it
+    /// still conserves momentum; and it differs from the world frame's step (the frame matters).
+    #[test]
+    fn weightless_velocity_frame_is_the_world_step_of_the_turned_scene() {
+        use crate::network::rotation::{mean_row, rotate_points, rotation_to_minus_y};
+        let (pos, mut vel) = blob(200, 5);
+        for v in &mut vel {
+            *v = [v[0] + 0.8, v[1] + 0.5, v[2] - 0.3];
+        }
+        let (wall, normals) = floor(&mut rng(6), 150);
+        let d = dev();
+        d.seed(7);
+        let mut cfg = NetworkConfig::preset(Preset::Liquid3d);
+        cfg.rotation_normalisation = true;
+        cfg.gravity = [0.0; 3];
+        let world = Network::init(&cfg, &d);
+        let mut moving = world.clone();
+        moving.config.weightless_frame = WeightlessFrame::Velocity;
+
+        let a = correction(&moving, &pos, &vel, &wall, &normals).0;
+        let r = rotation_to_minus_y(mean_row(&tensor_points(&vel, &d)));
+        let turned = |p: &[Point]| rotate_points(&r, p);
+        let b = correction(&world, &turned(&pos), &turned(&vel), &turned(&wall), &turned(&normals)).0;
+        let b = rotate_points(&r.transpose(), &b);
+        let scale = a.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+        let err = a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(err <= 1e-5 * scale, "velocity frame vs turned world frame: {err} (scale {scale})");
+        // Walls push the fluid; without them the turned ASCC step still sums to zero.
+        let free = correction(&moving, &pos, &vel, &[], &[]).0;
+        assert!(momentum_ratio(&free) < 1e-6, "momentum ratio {}", momentum_ratio(&free));
+        let c = correction(&world, &pos, &vel, &wall, &normals).0;
+        let diff = a.iter().flatten().zip(c.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(diff > 1e-2 * scale, "the frame changed Δx by only {diff} (scale {scale})");
     }
 
     #[test]

@@ -59,6 +59,59 @@ pub fn rotation_to_minus_y(gravity: [f32; 3]) -> Rotation {
     Rotation(r)
 }
 
+/// The frame rotation normalisation uses when gravity is exactly zero, where gravity gives no
+/// direction (`[model] weightless_frame`).
+///
+/// A network trained with rotation normalisation has only ever seen the wall below it pressed
+/// hard; in a weightless scene the fluid hits every wall, and in the world frame the one above
+/// (+y) is where DMCF-style 3D models let particles through. Physics without gravity has no
+/// preferred orientation, so any frame is as correct as the world's: `velocity` picks the one in
+/// which the fluid's mean velocity points to −y, so the wall it is coasting into is "the floor".
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WeightlessFrame {
+    /// The world frame (DMCF's choice: `align_vector` of a zero vector is the identity).
+    #[default]
+    World,
+    /// Mean fluid velocity to −y; the world frame while the fluid moves slower than
+    /// [`WEIGHTLESS_MIN_SPEED`].
+    Velocity,
+}
+
+/// Mean fluid speed below which a weightless scene keeps the world frame, m/s (the direction
+/// of a mean velocity this small is rounding noise of the network's corrections).
+pub const WEIGHTLESS_MIN_SPEED: f32 = 1e-3;
+
+/// The rotation normalisation of one step: gravity to −y, or, when gravity is zero, the frame
+/// of `weightless` (`mean_velocity` is asked for only then, m/s).
+pub fn normalising_rotation(
+    gravity: [f32; 3],
+    weightless: WeightlessFrame,
+    mean_velocity: impl FnOnce() -> [f32; 3],
+) -> Rotation {
+    if gravity.iter().any(|&g| g != 0.0) {
+        return rotation_to_minus_y(gravity);
+    }
+    match weightless {
+        WeightlessFrame::World => Rotation::IDENTITY,
+        WeightlessFrame::Velocity => {
+            let v = mean_velocity();
+            let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            if speed >= WEIGHTLESS_MIN_SPEED {
+                rotation_to_minus_y(v)
+            } else {
+                Rotation::IDENTITY
+            }
+        }
+    }
+}
+
+/// Mean of the rows of `[N, 3]` (N > 0), read to the host.
+pub fn mean_row(x: &Tensor<2>) -> [f32; 3] {
+    let m = crate::device::host_f32(x.clone().mean_dim(0));
+    [m[0], m[1], m[2]]
+}
+
 /// Rotates host points.
 pub fn rotate_points(r: &Rotation, pts: &[Point]) -> Vec<Point> {
     pts.iter().map(|p| r.apply(p)).collect()
@@ -94,5 +147,39 @@ mod tests {
         // 2D gravity keeps the plane z = 0.
         let r = rotation_to_minus_y([3.0, -4.0, 0.0]);
         assert!(r.apply(&[0.3, 0.7, 0.0])[2].abs() < 1e-7);
+    }
+
+    /// With gravity, the weightless frame is not consulted; without, `world` is the identity and
+    /// `velocity` sends the mean velocity to −y, unless the fluid is slower than the threshold.
+    #[test]
+    fn weightless_scenes_take_the_frame_they_are_told() {
+        let asked = std::cell::Cell::new(false);
+        let v = |x: [f32; 3]| {
+            asked.set(true);
+            x
+        };
+        for frame in [WeightlessFrame::World, WeightlessFrame::Velocity] {
+            asked.set(false);
+            let g = [1.0, -2.0, 0.5];
+            assert_eq!(normalising_rotation(g, frame, || v([3.0, 0.0, 0.0])), rotation_to_minus_y(g));
+            assert!(!asked.get(), "{frame:?}: the velocity was read although gravity gives the frame");
+        }
+        assert!(normalising_rotation([0.0; 3], WeightlessFrame::World, || v([3.0, 0.0, 0.0])).is_identity());
+        for mean in [[0.6, 0.2, -0.3], [0.0, 2.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -0.5, 0.0]] {
+            let r = normalising_rotation([0.0; 3], WeightlessFrame::Velocity, || mean);
+            let n = (mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]).sqrt();
+            let y = r.apply(&mean);
+            assert!(y[0].abs() < 1e-6 && (y[1] + n).abs() < 1e-6 && y[2].abs() < 1e-6, "{mean:?} → {y:?}");
+        }
+        let slow = [0.5 * WEIGHTLESS_MIN_SPEED, 0.0, 0.0];
+        assert!(normalising_rotation([0.0; 3], WeightlessFrame::Velocity, || slow).is_identity());
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn mean_row_is_the_column_mean() {
+        let device = Device::ndarray();
+        let x = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 2.0, 3.0, 3.0, -2.0, 5.0], [2, 3]), &device);
+        assert_eq!(mean_row(&x), [2.0, 0.0, 4.0]);
     }
 }
