@@ -125,7 +125,7 @@ pub struct NetworkConfig {
     /// Rotate inputs so gravity points to −y, outputs back (scenes with varying gravity).
     #[serde(default)]
     pub rotation_normalisation: bool,
-    /// The frame of the normalisation when gravity is exactly zero (`world` or `velocity`).
+    /// The frame of the normalisation without gravity (below 1e-9 m/s²): `world` or `velocity`.
     #[serde(default)]
     pub weightless_frame: WeightlessFrame,
     /// Add the gravity vector to the fluid features.

@@ -29,6 +29,9 @@ impl Rotation {
     }
 }
 
+/// Gravity below this magnitude has no direction to normalise to, m/s².
+const NO_GRAVITY: f64 = 1e-9;
+
 /// The rotation R with `R ĝ = −ŷ`. Zero gravity gives the identity; gravity along +y gives −I
 /// (DMCF's choice for the antiparallel case).
 pub fn rotation_to_minus_y(gravity: [f32; 3]) -> Rotation {
@@ -36,7 +39,7 @@ pub fn rotation_to_minus_y(gravity: [f32; 3]) -> Rotation {
     let g = gravity.map(|v| v as f64);
     let gn = norm(g);
     let identity = Rotation::IDENTITY.0;
-    if gn < 1e-9 {
+    if gn < NO_GRAVITY {
         return Rotation::IDENTITY;
     }
     let a = g.map(|v| v / gn);
@@ -59,7 +62,7 @@ pub fn rotation_to_minus_y(gravity: [f32; 3]) -> Rotation {
     Rotation(r)
 }
 
-/// The frame rotation normalisation uses when gravity is exactly zero, where gravity gives no
+/// The frame rotation normalisation uses without gravity (below 1e-9 m/s²), where gravity gives no
 /// direction (`[model] weightless_frame`).
 ///
 /// A network trained with rotation normalisation has only ever seen the wall below it pressed
@@ -82,14 +85,15 @@ pub enum WeightlessFrame {
 /// of a mean velocity this small is rounding noise of the network's corrections).
 pub const WEIGHTLESS_MIN_SPEED: f32 = 1e-3;
 
-/// The rotation normalisation of one step: gravity to −y, or, when gravity is zero, the frame
-/// of `weightless` (`mean_velocity` is asked for only then, m/s).
+/// The rotation normalisation of one step: gravity to −y, or, when there is no gravity (below
+/// 1e-9 m/s²), the frame of `weightless` (`mean_velocity` is asked for only then, m/s).
 pub fn normalising_rotation(
     gravity: [f32; 3],
     weightless: WeightlessFrame,
     mean_velocity: impl FnOnce() -> [f32; 3],
 ) -> Rotation {
-    if gravity.iter().any(|&g| g != 0.0) {
+    let g2: f64 = gravity.iter().map(|&g| (g as f64) * (g as f64)).sum();
+    if g2.sqrt() >= NO_GRAVITY {
         return rotation_to_minus_y(gravity);
     }
     match weightless {
