@@ -6,8 +6,8 @@ M=../models/liquid3d-2levels-ft-fast-lowgrav
 V="model.weightless_frame='velocity'"
 $B generate data/liquid3d-small-zerograv-eval.toml
 ZG=../data/liquid3d-small-zerograv-eval
-( /usr/bin/time -v $B eval $CFG --checkpoint $M/step800.ckpt --set eval.dataset=$ZG --set eval.generate=data/liquid3d-small-zerograv-eval.toml --json $O/zg-eval-world.json > $O/zg-eval-world.log 2>&1 ) &
-( /usr/bin/time -v $B eval $CFG --checkpoint $M/step800.ckpt --set eval.dataset=$ZG --set eval.generate=data/liquid3d-small-zerograv-eval.toml --set "$V" --json $O/zg-eval-velocity.json > $O/zg-eval-velocity.log 2>&1 ) &
+( $B eval $CFG --checkpoint $M/step800.ckpt --set eval.dataset=$ZG --set eval.generate=data/liquid3d-small-zerograv-eval.toml --json $O/zg-eval-world.json > $O/zg-eval-world.log 2>&1 ) &
+( $B eval $CFG --checkpoint $M/step800.ckpt --set eval.dataset=$ZG --set eval.generate=data/liquid3d-small-zerograv-eval.toml --set "$V" --json $O/zg-eval-velocity.json > $O/zg-eval-velocity.log 2>&1 ) &
 wait
 S=../data/liquid3d-small-eval/test/sim_0001_00.msgpack.zst
 for step in 800 1000; do

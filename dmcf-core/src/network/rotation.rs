@@ -32,10 +32,13 @@ impl Rotation {
 /// Gravity below this magnitude has no direction to normalise to, m/s².
 const NO_GRAVITY: f64 = 1e-9;
 
+fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
 /// The rotation R with `R ĝ = −ŷ`. Zero gravity gives the identity; gravity along +y gives −I
 /// (DMCF's choice for the antiparallel case).
 pub fn rotation_to_minus_y(gravity: [f32; 3]) -> Rotation {
-    let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     let g = gravity.map(|v| v as f64);
     let gn = norm(g);
     let identity = Rotation::IDENTITY.0;
@@ -92,16 +95,14 @@ pub fn normalising_rotation(
     weightless: WeightlessFrame,
     mean_velocity: impl FnOnce() -> [f32; 3],
 ) -> Rotation {
-    let g2: f64 = gravity.iter().map(|&g| (g as f64) * (g as f64)).sum();
-    if g2.sqrt() >= NO_GRAVITY {
+    if norm(gravity.map(|g| g as f64)) >= NO_GRAVITY {
         return rotation_to_minus_y(gravity);
     }
     match weightless {
         WeightlessFrame::World => Rotation::IDENTITY,
         WeightlessFrame::Velocity => {
             let v = mean_velocity();
-            let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-            if speed >= WEIGHTLESS_MIN_SPEED {
+            if norm(v.map(|c| c as f64)) >= WEIGHTLESS_MIN_SPEED as f64 {
                 rotation_to_minus_y(v)
             } else {
                 Rotation::IDENTITY
