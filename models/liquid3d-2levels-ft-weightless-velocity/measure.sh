@@ -1,0 +1,29 @@
+#!/bin/bash
+# The measurements of liquid3d-2levels-ft-weightless-velocity in the README (*3D liquid,
+# `-small`*), run from configs/ (DMCF = the dmcf binary, OUT = where the reports go).
+# Training (about 47 min on 2 cores): `dmcf train liquid3d-2levels-ft-weightless-velocity.toml`,
+# which evaluates its best checkpoint on the test scenes (eval.json); the seed-1 replicate:
+# `dmcf train liquid3d-2levels-ft-weightless-velocity.toml --set train.seed=1 --set train.steps=400
+#  --set "train.out='../runs/liquid3d-2levels-ft-weightless-velocity-seed1'"`.
+# The trainer keeps only last.ckpt and best.ckpt: the step-N screens below read copies of
+# last.ckpt taken after each checkpoint (every 100 steps) as $RUN/stepN.ckpt.
+B=${DMCF:-dmcf}; O=${OUT:-../runs/weightless-velocity-reports}; mkdir -p $O
+C=liquid3d-2levels-ft-weightless-velocity.toml; M=../models/liquid3d-2levels-ft-weightless-velocity
+RUN=${RUN:-../runs/liquid3d-2levels-ft-weightless-velocity}
+S=../data/liquid3d-small-eval/test/sim_0001_00.msgpack.zst; ZG=../data/liquid3d-small-zerograv-eval
+$B generate data/liquid3d-small-eval.toml; $B generate data/liquid3d-small-zerograv-eval.toml
+# The whole stress suite of the best checkpoint (step 400).
+$B stress $C --checkpoint $M/best.ckpt --scene $S --json $O/stress.json --out $O/stress-step400
+# Gravity x0 at every checkpoint of the run.
+for s in 100 200 300 400 500 600 700 800; do
+  [ -f $RUN/step$s.ckpt ] && $B stress $C --checkpoint $RUN/step$s.ckpt --scene $S --cases gravity-x0 --json $O/x0-step$s.json --out $O/x0-step$s
+done
+# The initial checkpoint on the test scenes (the run's own evaluation is eval.json).
+$B eval liquid3d-2levels-ft-fast-lowgrav.toml --checkpoint ../models/liquid3d-2levels-ft-fast-lowgrav/step800.ckpt --json $O/eval-init-lowgrav-step800.json
+# The 6 held-out weightless scenes: evaluation and gravity x0 on each.
+$B eval $C --checkpoint $M/best.ckpt --set eval.dataset=$ZG --set eval.generate=data/liquid3d-small-zerograv-eval.toml --json $O/zg-eval-step400.json
+for i in 0 1 2 3 4 5; do
+  $B stress $C --checkpoint $M/best.ckpt --scene $ZG/test/sim_000${i}_00.msgpack.zst --cases gravity-x0 --json $O/zg$i-x0-step400.json --out $O/zg$i-x0-step400
+done
+# The second seed's best checkpoint (step 400), whole suite.
+[ -f $RUN-seed1/best.ckpt ] && $B stress $C --checkpoint $RUN-seed1/best.ckpt --scene $S --json $O/seed1-stress.json --out $O/seed1-stress-step400
