@@ -27,3 +27,8 @@ for i in 0 1 2 3 4 5; do
 done
 # The second seed's best checkpoint (step 400), whole suite.
 [ -f $RUN-seed1/best.ckpt ] && $B stress $C --checkpoint $RUN-seed1/best.ckpt --scene $S --json $O/seed1-stress.json --out $O/seed1-stress-step400
+# The second seed resumed to 800 steps (`--resume --set train.seed=1 --set train.steps=800 --set
+# "train.out='…-seed1'"`): gravity x0 and x3 at its later checkpoints (copies of last.ckpt).
+for s in 500 600 700 800; do
+  [ -f $RUN-seed1/step$s.ckpt ] && $B stress $C --checkpoint $RUN-seed1/step$s.ckpt --scene $S --cases gravity-x0,gravity-x3 --json $O/seed1-x0-x3-step$s.json --out $O/seed1-x0-x3-step$s
+done
