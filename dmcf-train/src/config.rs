@@ -429,21 +429,21 @@ mod tests {
         assert_eq!(c.train.lr, 5e-4);
         assert_eq!(c.model.variant, dmcf_core::Variant::Nosym);
 
-        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nstepz = 10\n");
-        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        // The error of a config file that fails to load.
+        let err = |text: &str| {
+            let (_d, p) = write(text);
+            TrainConfig::from_file(&p, &[]).unwrap_err().to_string()
+        };
+        let msg = err("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nstepz = 10\n");
         assert!(msg.contains("stepz") && msg.contains("c.toml"), "{msg}");
-        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\nradiis = [1]\n");
-        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        let msg = err("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\nradiis = [1]\n");
         assert!(msg.contains("radiis") && msg.contains("c.toml"), "{msg}");
-        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[evall]\n");
-        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        let msg = err("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[evall]\n");
         assert!(msg.contains("evall"), "{msg}");
         // A wrong value names its key (with its section), not only the value.
-        let (_d, p) = write("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nsteps = 'many'\n");
-        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        let msg = err("[data]\ndataset = 'ds'\n[model]\npreset = 'column1d'\n[train]\nsteps = 'many'\n");
         assert!(msg.contains("train.steps:") && msg.contains("c.toml"), "{msg}");
-        let (_d, p) = write("[data]\ndataset = 3\n[model]\npreset = 'column1d'\n");
-        let msg = TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        let msg = err("[data]\ndataset = 3\n[model]\npreset = 'column1d'\n");
         assert!(msg.contains("data.dataset:") && msg.contains("c.toml"), "{msg}");
     }
 
