@@ -183,3 +183,57 @@ fn eval_reports_do_not_overwrite_the_training_report() {
     assert!(dir.join("run/eval-ds-valid.json").is_file() && dir.join("run/eval-ds-valid").is_dir());
     assert_eq!(std::fs::read(dir.join("run/eval.json")).unwrap(), trained, "the training's test report is untouched");
 }
+
+/// `dmcf average` writes the library's parameter average of its checkpoints (bit for bit), with
+/// the inputs in the metadata, and refuses a checkpoint of another model, naming it.
+#[test]
+fn average_writes_the_mean_of_its_checkpoints() {
+    use dmcf_core::network::average::{average, float_params};
+    use dmcf_core::Network;
+    use dmcf_train::checkpoint::{load, save, CheckpointMeta};
+
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let cfg = common::train_data::config(dir, "c", &[]);
+    #[allow(deprecated)]
+    let dev = burn::tensor::Device::ndarray();
+    let nets: Vec<Network> = (0..3).map(|s| Network::init_seeded(&cfg.model, &dev, 10 + s)).collect();
+    let mut files = Vec::new();
+    for (i, net) in nets.iter().enumerate() {
+        let meta = CheckpointMeta { step: 100 * (i + 1), model: cfg.model_table.clone(), ..Default::default() };
+        let f = dir.join(format!("step{}.ckpt", 100 * (i + 1)));
+        save(&f, &meta, net, None).unwrap();
+        files.push(f.display().to_string());
+    }
+    let c = dir.join("c.toml").display().to_string();
+    let out = dir.join("avg.ckpt").display().to_string();
+    let (ok, stdout, stderr) = dmcf(&["average", &c, &files[0], &files[1], &files[2], "--out", &out]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("averaged 3 checkpoints"), "{stdout}");
+
+    let ck = load(std::path::Path::new(&out)).unwrap();
+    assert_eq!(ck.meta.step, 300);
+    assert_eq!(ck.meta.best_valid, None);
+    assert_eq!(ck.meta.averaged_from.len(), 3);
+    assert!(ck.meta.averaged_from[1].contains("step200.ckpt (step 200)"), "{:?}", ck.meta.averaged_from);
+    let got = float_params(&ck.model(Network::init(&cfg.model, &dev)).unwrap());
+    let want = float_params(&average(nets).unwrap());
+    assert_eq!(got.len(), want.len());
+    assert!(got
+        .iter()
+        .zip(&want)
+        .all(|(a, b)| a.1 == b.1 && a.0.iter().zip(&b.0).all(|(x, y)| x.to_bits() == y.to_bits())));
+
+    // A checkpoint of another model: the error names it and what differs.
+    let other = dir.join("other.ckpt");
+    let mut table = cfg.model_table.clone();
+    table.insert("preset".into(), toml::Value::String("liquid3d".into()));
+    let net = Network::init_seeded(&dmcf_core::NetworkConfig::preset(dmcf_core::Preset::Liquid3d), &dev, 0);
+    save(&other, &CheckpointMeta { model: table, ..Default::default() }, &net, None).unwrap();
+    let (ok, _, stderr) = dmcf(&["average", &c, &files[0], &other.display().to_string(), "--out", &out]);
+    assert!(!ok);
+    assert!(stderr.contains("other.ckpt") && stderr.contains("averaging needs the same model"), "{stderr}");
+    // One checkpoint is not an average.
+    let (ok, _, stderr) = dmcf(&["average", &c, &files[0], "--out", &out]);
+    assert!(!ok && stderr.contains("CHECKPOINTS"), "{stderr}");
+}

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 const MAGIC: &[u8] = b"DMCFCKPT1\n";
 
 /// What the trainer needs to continue.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct CheckpointMeta {
     /// Optimiser steps done.
     pub step: usize,
@@ -27,6 +27,10 @@ pub struct CheckpointMeta {
     pub best_valid: Option<f64>,
     /// The `[model]` table the network was built from.
     pub model: toml::Table,
+    /// The checkpoints this one is the parameter average of (`dmcf average`); empty for a
+    /// trained checkpoint.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub averaged_from: Vec<String>,
 }
 
 /// Writes a checkpoint atomically.

@@ -35,6 +35,8 @@ pub enum Command {
     /// Run time against error: our SPH at several steps and each network, vs a fine SPH
     /// reference, on one scene; table, CSV/JSON and a Pareto plot.
     Bench(crate::bench::BenchArgs),
+    /// Average the parameters of several checkpoints of one model into one checkpoint.
+    Average(crate::average::AverageArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -51,5 +53,6 @@ pub fn main() -> Result<()> {
         Command::Rollout(args) => crate::train_cmds::rollout(&args),
         Command::Stress(args) => crate::stress::stress_cmd(&args),
         Command::Bench(args) => crate::bench::bench_cmd(&args),
+        Command::Average(args) => crate::average::average_cmd(&args),
     }
 }

@@ -2,8 +2,9 @@
 //!
 //! The trainer (unrolled-rollout loss, warm-up schedule, checkpoints; method.md §6) and the
 //! `dmcf` command-line tool: `demo`, `generate`, `inspect`, `compare`, `vtk`, `train`, `eval`,
-//! `rollout`, `stress`, `bench`.
+//! `rollout`, `stress`, `bench`, `average`.
 
+pub mod average;
 pub mod baseline;
 pub mod bench;
 pub mod checkpoint;

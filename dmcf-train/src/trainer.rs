@@ -109,6 +109,12 @@ pub fn check_init(ck: &checkpoint::Loaded, cfg: &TrainConfig, path: &std::path::
     same_model(ck, cfg, path, "train.init", INIT_MAY_CHANGE)
 }
 
+/// Whether `ck` (read from `path`) can be averaged into the config's network (`dmcf average`):
+/// the same `[model]` but for the keys that do not change which parameters there are.
+pub fn check_average(ck: &checkpoint::Loaded, cfg: &TrainConfig, path: &std::path::Path) -> Result<()> {
+    same_model(ck, cfg, path, "averaging", INIT_MAY_CHANGE)
+}
+
 /// The autodiff device of `[train] backend` (an error naming the config when that backend is
 /// not compiled in).
 pub fn train_device(cfg: &TrainConfig) -> Result<Device> {
@@ -416,7 +422,12 @@ impl Trainer {
 
     /// Writes `out/last.ckpt` (and `out/best.ckpt` when `best`).
     pub fn save(&self, best: bool) -> Result<()> {
-        let meta = CheckpointMeta { step: self.step, best_valid: self.best_valid, model: self.cfg.model_table.clone() };
+        let meta = CheckpointMeta {
+            step: self.step,
+            best_valid: self.best_valid,
+            model: self.cfg.model_table.clone(),
+            averaged_from: Vec::new(),
+        };
         let out = &self.cfg.train.out;
         checkpoint::save(&out.join("last.ckpt"), &meta, &self.model, Some(&self.optim))?;
         if best {
@@ -477,6 +488,7 @@ impl Trainer {
                         step: self.step,
                         best_valid: self.best_valid,
                         model: self.cfg.model_table.clone(),
+                        averaged_from: Vec::new(),
                     },
                     &self.model,
                     None,
@@ -487,7 +499,12 @@ impl Trainer {
         if !out.join("best.ckpt").exists() {
             checkpoint::save(
                 &out.join("best.ckpt"),
-                &CheckpointMeta { step: self.step, best_valid: self.best_valid, model: self.cfg.model_table.clone() },
+                &CheckpointMeta {
+                    step: self.step,
+                    best_valid: self.best_valid,
+                    model: self.cfg.model_table.clone(),
+                    averaged_from: Vec::new(),
+                },
                 &self.model,
                 None,
             )?;

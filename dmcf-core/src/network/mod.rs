@@ -2,6 +2,7 @@
 //! `nosym`) and DeepLagrangianFluids' CConv network ([`dlf`], variant `cconv`), behind one
 //! [`Network`] module configured by [`NetworkConfig`].
 
+pub mod average;
 pub mod config;
 pub mod dlf;
 pub mod hierarchy;
@@ -471,6 +472,20 @@ mod tests {
         nosym.variant = Variant::Nosym;
         let (dx, _) = correction(&Network::init(&nosym, &d), &pos, &vel, &[], &[]);
         assert!(momentum_ratio(&dx) > 1e-3, "No-Sym has no guarantee (ratio {})", momentum_ratio(&dx));
+    }
+
+    /// The parameter average of two ASCC networks ([`average::average`]) conserves momentum
+    /// like each of them (same bound as above).
+    #[test]
+    fn averaged_ascc_network_conserves_momentum() {
+        let (pos, vel) = blob(300, 4);
+        let d = dev();
+        let cfg = NetworkConfig::preset(Preset::Liquid3d);
+        let nets = vec![Network::init_seeded(&cfg, &d, 1), Network::init_seeded(&cfg, &d, 2)];
+        let (dx, _) = correction(&average::average(nets).unwrap(), &pos, &vel, &[], &[]);
+        assert!(dx.iter().flatten().any(|v| *v != 0.0));
+        let r = momentum_ratio(&dx);
+        assert!(r < 1e-6, "averaged ASCC network: |Σ Δx| / Σ |Δx| = {r}");
     }
 
     #[test]
