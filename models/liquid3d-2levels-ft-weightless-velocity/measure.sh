@@ -32,3 +32,19 @@ done
 for s in 500 600 700 800; do
   [ -f $RUN-seed1/step$s.ckpt ] && $B stress $C --checkpoint $RUN-seed1/step$s.ckpt --scene $S --cases gravity-x0,gravity-x3 --json $O/seed1-x0-x3-step$s.json --out $O/seed1-x0-x3-step$s
 done
+# The third seed (`dmcf train $C --set train.seed=2 --set train.steps=400 --set
+# "train.out='…-seed2'"`, then resumed to 800 like seed 1): the whole suite of its step 400
+# (the best of the first 400 steps), step 100 and best.ckpt (step 800, the best of the 800),
+# and gravity x0 and x3 at every checkpoint.
+[ -f $RUN-seed2/best.ckpt ] && $B stress $C --checkpoint $RUN-seed2/best.ckpt --scene $S --json $O/seed2-stress-step800.json --out $O/seed2-stress-step800
+[ -f $RUN-seed2/step400.ckpt ] && $B stress $C --checkpoint $RUN-seed2/step400.ckpt --scene $S --json $O/seed2-stress.json --out $O/seed2-stress-step400
+[ -f $RUN-seed2/step100.ckpt ] && $B stress $C --checkpoint $RUN-seed2/step100.ckpt --scene $S --json $O/seed2-stress-step100.json --out $O/seed2-stress-step100
+for s in 100 200 300 400 500 600 700 800; do
+  [ -f $RUN-seed2/step$s.ckpt ] && $B stress $C --checkpoint $RUN-seed2/step$s.ckpt --scene $S --cases gravity-x0,gravity-x3 --json $O/seed2-x0-x3-step$s.json --out $O/seed2-x0-x3-step$s
+done
+# Parameter averages of steps 400 ... 800 (`dmcf average`) of seeds 0 and 1: gravity x0 and x3.
+for r in $RUN $RUN-seed1; do
+  n=$(basename $r)
+  $B average $C $r/step{400,500,600,700,800}.ckpt --out $r/swa400-800.ckpt
+  $B stress $C --checkpoint $r/swa400-800.ckpt --scene $S --cases gravity-x0,gravity-x3 --json $O/$n-swa-x0-x3.json --out $O/$n-swa-x0-x3
+done
