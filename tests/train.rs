@@ -15,7 +15,8 @@ fn resumed_training_equals_the_uninterrupted_run() {
     let mut a = Trainer::new(config(dir, "a", &[]), false).unwrap();
     a.run(None, false).unwrap();
 
-    let cfg_b = config(dir, "b", &[]);
+    // Run b also keeps every checkpoint (`train.keep_checkpoints`), across the resume.
+    let cfg_b = config(dir, "b", &["train.keep_checkpoints=true"]);
     let mut b = Trainer::new(cfg_b.clone(), false).unwrap();
     b.run(Some(50), false).unwrap();
     drop(b);
@@ -49,4 +50,24 @@ fn resumed_training_equals_the_uninterrupted_run() {
     let (pa, pb) = (probe(&a), probe(&b));
     assert!(pa.iter().flatten().zip(pb.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits()));
     assert!(dir.join("b/best.ckpt").exists() && dir.join("b/last.ckpt").exists());
+    assert!(!dir.join("a/step25.ckpt").exists(), "off by default");
+
+    // The kept checkpoints: one per checkpoint step, parameters only, the last one the final
+    // model (bit for bit), an earlier one not.
+    use dmcf_core::network::average::float_params;
+    #[allow(deprecated)]
+    let dev = burn::tensor::Device::ndarray();
+    let params = |f: &str| {
+        let ck = dmcf_train::checkpoint::load(&dir.join("b").join(f)).unwrap();
+        (ck.meta.step, float_params(&ck.model(dmcf_core::Network::init(&b.cfg.model, &dev)).unwrap()))
+    };
+    let last = params("last.ckpt").1;
+    for step in [25, 50, 75, 100] {
+        let (s, p) = params(&format!("step{step}.ckpt"));
+        assert_eq!(s, step);
+        let same = p.iter().zip(&last).all(|(x, y)| x.0.iter().zip(&y.0).all(|(u, v)| u.to_bits() == v.to_bits()));
+        assert_eq!(same, step == 100, "step{step}.ckpt against the final parameters");
+    }
+    let size = |f: &str| std::fs::metadata(dir.join("b").join(f)).unwrap().len();
+    assert!(size("step100.ckpt") < size("last.ckpt"), "no optimiser state in a kept checkpoint");
 }

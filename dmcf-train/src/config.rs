@@ -171,6 +171,11 @@ pub struct TrainSection {
     /// Checkpoint every N steps.
     #[serde(default = "d_every")]
     pub checkpoint_every: usize,
+    /// Also keep each checkpoint as `step<N>.ckpt` (parameters only, for `dmcf eval`, `stress`
+    /// or `average` of any step; `--resume` continues from `last.ckpt`). Off: only `last.ckpt`
+    /// and `best.ckpt` are kept.
+    #[serde(default)]
+    pub keep_checkpoints: bool,
     /// Validate every N steps (0: never).
     #[serde(default = "d_every")]
     pub validate_every: usize,

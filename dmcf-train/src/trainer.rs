@@ -420,7 +420,8 @@ impl Trainer {
         Ok(Some(sum / count as f64))
     }
 
-    /// Writes `out/last.ckpt` (and `out/best.ckpt` when `best`).
+    /// Writes `out/last.ckpt` (and `out/best.ckpt` when `best`, `out/step<N>.ckpt` with
+    /// `train.keep_checkpoints`).
     pub fn save(&self, best: bool) -> Result<()> {
         let meta = CheckpointMeta {
             step: self.step,
@@ -432,6 +433,9 @@ impl Trainer {
         checkpoint::save(&out.join("last.ckpt"), &meta, &self.model, Some(&self.optim))?;
         if best {
             checkpoint::save(&out.join("best.ckpt"), &meta, &self.model, None)?;
+        }
+        if self.cfg.train.keep_checkpoints {
+            checkpoint::save(&out.join(step_checkpoint_name(self.step)), &meta, &self.model, None)?;
         }
         Ok(())
     }
@@ -519,7 +523,14 @@ const LOG_FILE: &str = "train.jsonl";
 /// What a run leaves in its `train.out`: checkpoints, log, `dmcf train`'s test report, and
 /// `dmcf eval`'s outputs (`eval-[sph-]<dataset>-<split>[.json]`, scored beside those weights).
 fn is_run_output(name: &str) -> bool {
-    matches!(name, "last.ckpt" | "best.ckpt" | LOG_FILE | "eval.json" | "eval") || name.starts_with("eval-")
+    matches!(name, "last.ckpt" | "best.ckpt" | LOG_FILE | "eval.json" | "eval")
+        || name.starts_with("eval-")
+        || name.strip_prefix("step").and_then(|n| n.strip_suffix(".ckpt")).is_some_and(|n| n.parse::<usize>().is_ok())
+}
+
+/// The file name of the checkpoint kept for `step` (`train.keep_checkpoints`).
+pub fn step_checkpoint_name(step: usize) -> String {
+    format!("step{step}.ckpt")
 }
 
 /// A fresh run in a directory that holds an earlier run moves the earlier run's files into
@@ -694,7 +705,11 @@ mod tests {
         std::fs::write(d.path().join("eval-droplets2d-test.json"), b"{}").unwrap();
         std::fs::create_dir(d.path().join("eval-droplets2d-test")).unwrap();
         std::fs::write(d.path().join("evaluation-notes.txt"), b"mine").unwrap();
+        std::fs::write(d.path().join(step_checkpoint_name(100)), b"kept").unwrap();
+        std::fs::write(d.path().join("step-notes.ckpt"), b"mine").unwrap();
         archive_previous_run(d.path()).unwrap();
+        assert!(d.path().join("previous-2/step100.ckpt").exists(), "kept step checkpoints move too");
+        assert!(d.path().join("step-notes.ckpt").exists(), "a file the trainer does not write stays");
         assert!(d.path().join("previous-2/best.ckpt").exists(), "earlier archives are kept");
         assert!(d.path().join("previous-2/eval-droplets2d-test.json").exists(), "dmcf eval's reports move too");
         assert!(d.path().join("previous-2/eval-droplets2d-test").is_dir());
