@@ -5,9 +5,9 @@
 # which evaluates its best checkpoint on the test scenes (eval.json); the seed-1 replicate:
 # `dmcf train liquid3d-2levels-ft-weightless-velocity.toml --set train.seed=1 --set train.steps=400
 #  --set "train.out='../runs/liquid3d-2levels-ft-weightless-velocity-seed1'"`.
-# These runs predate `[train] keep_checkpoints`: the step-N screens below read copies of
-# last.ckpt taken after each checkpoint (every 100 steps) as $RUN/stepN.ckpt; a new run writes
-# them itself with `--set train.keep_checkpoints=true` (the same parameters).
+# The step-N screens below read $RUN/stepN.ckpt, which the config now keeps itself
+# (`keep_checkpoints = true`); the runs reported predate that key and used copies of last.ckpt
+# taken after each checkpoint (every 100 steps), the same parameters.
 B=${DMCF:-dmcf}; O=${OUT:-../runs/weightless-velocity-reports}; mkdir -p $O
 C=liquid3d-2levels-ft-weightless-velocity.toml; M=../models/liquid3d-2levels-ft-weightless-velocity
 RUN=${RUN:-../runs/liquid3d-2levels-ft-weightless-velocity}
