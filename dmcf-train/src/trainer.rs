@@ -420,15 +420,20 @@ impl Trainer {
         Ok(Some(sum / count as f64))
     }
 
-    /// Writes `out/last.ckpt` (and `out/best.ckpt` when `best`, `out/step<N>.ckpt` with
-    /// `train.keep_checkpoints`).
-    pub fn save(&self, best: bool) -> Result<()> {
-        let meta = CheckpointMeta {
+    /// The metadata of a checkpoint of the current state.
+    fn meta(&self) -> CheckpointMeta {
+        CheckpointMeta {
             step: self.step,
             best_valid: self.best_valid,
             model: self.cfg.model_table.clone(),
             averaged_from: Vec::new(),
-        };
+        }
+    }
+
+    /// Writes `out/last.ckpt` (and `out/best.ckpt` when `best`, `out/step<N>.ckpt` with
+    /// `train.keep_checkpoints`).
+    pub fn save(&self, best: bool) -> Result<()> {
+        let meta = self.meta();
         let out = &self.cfg.train.out;
         checkpoint::save(&out.join("last.ckpt"), &meta, &self.model, Some(&self.optim))?;
         if best {
@@ -486,32 +491,12 @@ impl Trainer {
             if self.step % self.cfg.train.checkpoint_every == 0 || last {
                 self.save(best)?;
             } else if best {
-                checkpoint::save(
-                    &out.join("best.ckpt"),
-                    &CheckpointMeta {
-                        step: self.step,
-                        best_valid: self.best_valid,
-                        model: self.cfg.model_table.clone(),
-                        averaged_from: Vec::new(),
-                    },
-                    &self.model,
-                    None,
-                )?;
+                checkpoint::save(&out.join("best.ckpt"), &self.meta(), &self.model, None)?;
             }
         }
         bar.finish();
         if !out.join("best.ckpt").exists() {
-            checkpoint::save(
-                &out.join("best.ckpt"),
-                &CheckpointMeta {
-                    step: self.step,
-                    best_valid: self.best_valid,
-                    model: self.cfg.model_table.clone(),
-                    averaged_from: Vec::new(),
-                },
-                &self.model,
-                None,
-            )?;
+            checkpoint::save(&out.join("best.ckpt"), &self.meta(), &self.model, None)?;
         }
         Ok(out)
     }
