@@ -49,3 +49,10 @@ for r in $RUN $RUN-seed1; do
   $B average $C $r/step{400,500,600,700,800}.ckpt --out $r/swa400-800.ckpt
   $B stress $C --checkpoint $r/swa400-800.ckpt --scene $S --cases gravity-x0,gravity-x3 --json $O/$n-swa-x0-x3.json --out $O/$n-swa-x0-x3
 done
+# The fourth seed, 800 steps in one go (`dmcf train $C --set train.seed=3 --set
+# "train.out='…-seed3'"`; the config keeps step<N>.ckpt): whole suite of best.ckpt (step 200),
+# gravity x0 and x3 at every checkpoint.
+[ -f $RUN-seed3/best.ckpt ] && $B stress $C --checkpoint $RUN-seed3/best.ckpt --scene $S --json $O/seed3-stress.json --out $O/seed3-stress-step200
+for s in 100 200 300 400 500 600 700 800; do
+  [ -f $RUN-seed3/step$s.ckpt ] && $B stress $C --checkpoint $RUN-seed3/step$s.ckpt --scene $S --cases gravity-x0,gravity-x3 --json $O/seed3-x0-x3-step$s.json --out $O/seed3-x0-x3-step$s
+done
