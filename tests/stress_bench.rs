@@ -18,12 +18,7 @@ use dmcf_train::stress::{stress, StressArgs};
 /// config `dir/c.toml`.
 fn random_model(dir: &std::path::Path) -> dmcf_train::config::TrainConfig {
     let (cfg, net, _) = random_network_on_a_test_scene(dir);
-    let meta = dmcf_train::checkpoint::CheckpointMeta {
-        step: 0,
-        best_valid: None,
-        model: toml::Table::new(),
-        averaged_from: Vec::new(),
-    };
+    let meta = dmcf_train::checkpoint::CheckpointMeta::default();
     dmcf_train::checkpoint::save(&dir.join("random.ckpt"), &meta, &net, None).unwrap();
     cfg
 }

@@ -510,7 +510,11 @@ const LOG_FILE: &str = "train.jsonl";
 fn is_run_output(name: &str) -> bool {
     matches!(name, "last.ckpt" | "best.ckpt" | LOG_FILE | "eval.json" | "eval")
         || name.starts_with("eval-")
-        || name.strip_prefix("step").and_then(|n| n.strip_suffix(".ckpt")).is_some_and(|n| n.parse::<usize>().is_ok())
+        || name
+            .strip_prefix("step")
+            .and_then(|n| n.strip_suffix(".ckpt"))
+            .and_then(|n| n.parse::<usize>().ok())
+            .is_some_and(|step| step_checkpoint_name(step) == name)
 }
 
 /// The file name of the checkpoint kept for `step` (`train.keep_checkpoints`).

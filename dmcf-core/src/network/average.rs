@@ -45,11 +45,11 @@ pub fn float_params(net: &Network) -> Vec<(Vec<f64>, Vec<usize>)> {
 /// first with its parameters replaced (its config, skips and device kept). The mean is taken
 /// in f64 and stored in each parameter's own dtype.
 pub fn average(nets: Vec<Network>) -> Result<Network, AverageError> {
+    let count = nets.len() as f64;
     let mut nets = nets.into_iter();
     let first = nets.next().ok_or(AverageError::Empty)?;
     let mut sums = float_params(&first);
-    let mut count = 1.0;
-    for (index, net) in nets.enumerate().map(|(i, n)| (i + 1, n)) {
+    for (index, net) in (1..).zip(nets) {
         let params = float_params(&net);
         if params.len() != sums.len() {
             return Err(AverageError::ParamCount { index, expected: sums.len(), found: params.len() });
@@ -60,7 +60,6 @@ pub fn average(nets: Vec<Network>) -> Result<Network, AverageError> {
             }
             sum.iter_mut().zip(values).for_each(|(s, v)| *s += v);
         }
-        count += 1.0;
     }
 
     struct Replace(std::vec::IntoIter<(Vec<f64>, Vec<usize>)>, f64);
