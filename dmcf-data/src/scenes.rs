@@ -27,6 +27,11 @@ fn zero() -> f64 {
 
 /// 1D standing liquid: a column of 1–40 particles resting on two boundary particles (or, with
 /// `free_fall`, falling without a floor). Scene i has `min_particles + i mod (max − min + 1)`.
+///
+/// The defaults are the paper's resting columns (g = 10 m/s² down, at rest). The ranges widen
+/// them to what the stress suite probes: gravity magnitude per scene (`min_gravity` ..
+/// `max_gravity`, gravity ×0 to ×3), the whole column thrown along the axis (`max_throw`, the
+/// wall-impact case), and every particle given its own velocity (`max_speed`, the kick case).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Column1d {
@@ -41,6 +46,35 @@ pub struct Column1d {
     /// Explicit particle counts: scene i uses `counts[i mod len]` (overrides min/max).
     #[serde(default)]
     pub counts: Option<Vec<usize>>,
+    /// Gravity magnitude range (pointing −y), m/s², drawn per scene (default 10 for both).
+    #[serde(default = "c1_g")]
+    pub min_gravity: f64,
+    #[serde(default = "c1_g")]
+    pub max_gravity: f64,
+    /// The whole column's initial velocity is drawn from ±`max_throw`, m/s (default 0).
+    #[serde(default = "zero")]
+    pub max_throw: f64,
+    /// Each particle's initial velocity adds a draw from ±`max_speed`, m/s (default 0).
+    #[serde(default = "zero")]
+    pub max_speed: f64,
+}
+impl Default for Column1d {
+    fn default() -> Self {
+        Column1d {
+            min_particles: c1_min(),
+            max_particles: c1_max(),
+            spacing: c1_spacing(),
+            free_fall: false,
+            counts: None,
+            min_gravity: c1_g(),
+            max_gravity: c1_g(),
+            max_throw: 0.0,
+            max_speed: 0.0,
+        }
+    }
+}
+fn c1_g() -> f64 {
+    10.0
 }
 fn c1_min() -> usize {
     1
@@ -254,7 +288,13 @@ impl Family {
                 if c.counts.as_ref().is_some_and(|v| v.is_empty()) {
                     return Err(bad("column1d", "counts", "must not be empty"));
                 }
-                Ok(())
+                non_negative("column1d", "min_gravity", c.min_gravity)?;
+                if !c.max_gravity.is_finite() {
+                    return Err(bad("column1d", "max_gravity", format!("must be finite, got {}", c.max_gravity)));
+                }
+                gravity_range("column1d", c.min_gravity, c.max_gravity, 0.0)?;
+                non_negative("column1d", "max_throw", c.max_throw)?;
+                non_negative("column1d", "max_speed", c.max_speed)
             }
             Family::Droplets2d(c) => {
                 positive("droplets2d", "spacing", c.spacing)?;
@@ -302,7 +342,8 @@ impl Family {
         match self {
             Family::Obstacles2d(c) => draws_gravity(c.min_gravity, c.max_gravity, c.max_gravity_angle),
             Family::Liquid3d(c) => draws_gravity(c.min_gravity, c.max_gravity, c.max_gravity_angle),
-            Family::Column1d(_) | Family::Droplets2d(_) | Family::Block3d(_) => false,
+            Family::Column1d(c) => draws_gravity(c.min_gravity, c.max_gravity, 0.0),
+            Family::Droplets2d(_) | Family::Block3d(_) => false,
         }
     }
 
@@ -342,7 +383,14 @@ impl Family {
         match self {
             Family::Column1d(c) => {
                 let mut solver = SolverConfig::new(1, c.spacing);
-                solver.gravity = [0.0, -10.0, 0.0];
+                // Draws happen only for non-degenerate ranges, so the default family makes the
+                // same scenes as before the ranges existed.
+                let g = if c.min_gravity < c.max_gravity {
+                    rng.gen_range(c.min_gravity..=c.max_gravity)
+                } else {
+                    c.min_gravity
+                };
+                solver.gravity = [0.0, -g, 0.0];
                 solver.viscosity = 0.1;
                 solver.max_density_error = 0.01;
                 solver.error_norm = crate::sph::dfsph::ErrorNorm::Max;
@@ -358,7 +406,14 @@ impl Family {
                 } else {
                     ((0..2).map(|k| [0.0, -(k as f64 + 0.5) * c.spacing, 0.0]).collect(), vec![[0.0, 1.0, 0.0]; 2])
                 };
-                SceneInit { solver, vel: vec![[0.0; 3]; n], pos, boundary, boundary_normals, frame_dt }
+                let throw = if c.max_throw > 0.0 { rng.gen_range(-c.max_throw..=c.max_throw) } else { 0.0 };
+                let vel = (0..n)
+                    .map(|_| {
+                        let own = if c.max_speed > 0.0 { rng.gen_range(-c.max_speed..=c.max_speed) } else { 0.0 };
+                        [0.0, throw + own, 0.0]
+                    })
+                    .collect();
+                SceneInit { solver, vel, pos, boundary, boundary_normals, frame_dt }
             }
             Family::Droplets2d(c) => {
                 let mut solver = SolverConfig::new(2, c.spacing);
@@ -632,6 +687,43 @@ mod tests {
         let zero = toml::from_str::<Liquid3d>("tiles = [0, 2]").unwrap();
         let err = Family::Liquid3d(zero).validate().unwrap_err().to_string();
         assert!(err.contains("tiles"), "{err}");
+    }
+
+    #[test]
+    fn column1d_ranges_keep_the_column_and_stay_in_range() {
+        let rest = Column1d::default();
+        let wide = Column1d { min_gravity: 0.0, max_gravity: 30.0, max_throw: 1.0, max_speed: 0.5, ..rest.clone() };
+        assert!(!Family::Column1d(rest.clone()).varies_gravity() && Family::Column1d(wide.clone()).varies_gravity());
+        let (mut gs, mut throws) = (Vec::new(), Vec::new());
+        for i in 0..40 {
+            let (a, b) = (Family::Column1d(rest.clone()).scene(5, i), Family::Column1d(wide.clone()).scene(5, i));
+            // The default is the paper's resting column under g = 10.
+            assert_eq!(a.solver.gravity, [0.0, -10.0, 0.0]);
+            assert!(a.vel.iter().all(|v| *v == [0.0; 3]));
+            assert_eq!(a.pos, b.pos);
+            assert_eq!(a.boundary, b.boundary);
+            let g = -b.solver.gravity[1];
+            assert!((0.0..=30.0).contains(&g) && b.solver.gravity[0] == 0.0, "{:?}", b.solver.gravity);
+            gs.push(g);
+            let v: Vec<f64> = b.vel.iter().map(|v| v[1]).collect();
+            assert!(b.vel.iter().all(|v| v[0] == 0.0 && v[2] == 0.0));
+            let (lo, hi) = v.iter().fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+            // Common throw within ±1, own speeds within ±0.5 around it.
+            assert!(lo >= -1.5 && hi <= 1.5 && hi - lo <= 1.0, "{lo} {hi}");
+            throws.push(v.iter().sum::<f64>() / v.len() as f64);
+            assert_eq!(b.vel, Family::Column1d(wide.clone()).scene(5, i).vel, "deterministic");
+        }
+        // The draws cover their ranges.
+        let spread = |x: &[f64]| x.iter().cloned().fold(f64::MIN, f64::max) - x.iter().cloned().fold(f64::MAX, f64::min);
+        assert!(spread(&gs) > 20.0 && spread(&throws) > 1.0, "{gs:?} {throws:?}");
+        for (key, bad) in [
+            ("max_speed", Column1d { max_speed: -1.0, ..rest.clone() }),
+            ("max_throw", Column1d { max_throw: f64::NAN, ..rest.clone() }),
+            ("min_gravity", Column1d { min_gravity: 20.0, max_gravity: 5.0, ..rest.clone() }),
+        ] {
+            let err = Family::Column1d(bad).validate().unwrap_err();
+            assert!(err.contains(key) && err.contains("column1d"), "{err}");
+        }
     }
 
     #[test]

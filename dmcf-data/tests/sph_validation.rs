@@ -180,8 +180,8 @@ fn one_dimensional_columns_stand_still() {
         min_particles: 1,
         max_particles: 40,
         spacing: 0.005,
-        free_fall: false,
         counts: Some(vec![1, 5, 20, 40]),
+        ..Column1d::default()
     });
     for index in 0..4 {
         let frames = simulate_scene(&family, 0, index, 201, "col").unwrap();
