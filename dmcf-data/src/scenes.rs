@@ -265,6 +265,16 @@ fn gravity_range(section: &str, min: f64, max: f64, max_angle: f64) -> Result<()
     Ok(())
 }
 
+/// A gravity range that may include zero gravity (the stress suite's gravity ×0): `min ≥ 0`,
+/// `max` finite, and the checks of [`gravity_range`].
+fn weightless_gravity_range(section: &str, min: f64, max: f64, max_angle: f64) -> Result<(), String> {
+    non_negative(section, "min_gravity", min)?;
+    if !max.is_finite() {
+        return Err(bad(section, "max_gravity", format!("must be finite, got {max}")));
+    }
+    gravity_range(section, min, max, max_angle)
+}
+
 /// Whether a gravity range draws anything: a tilt or a magnitude interval.
 fn draws_gravity(min: f64, max: f64, max_angle: f64) -> bool {
     max_angle > 0.0 || min != max
@@ -288,11 +298,7 @@ impl Family {
                 if c.counts.as_ref().is_some_and(|v| v.is_empty()) {
                     return Err(bad("column1d", "counts", "must not be empty"));
                 }
-                non_negative("column1d", "min_gravity", c.min_gravity)?;
-                if !c.max_gravity.is_finite() {
-                    return Err(bad("column1d", "max_gravity", format!("must be finite, got {}", c.max_gravity)));
-                }
-                gravity_range("column1d", c.min_gravity, c.max_gravity, 0.0)?;
+                weightless_gravity_range("column1d", c.min_gravity, c.max_gravity, 0.0)?;
                 non_negative("column1d", "max_throw", c.max_throw)?;
                 non_negative("column1d", "max_speed", c.max_speed)
             }
@@ -320,12 +326,7 @@ impl Family {
                 if c.tiles.contains(&0) {
                     return Err(bad("liquid3d", "tiles", format!("must be at least [1, 1], got {:?}", c.tiles)));
                 }
-                // Zero gravity is a valid scene here (the stress suite's gravity ×0).
-                non_negative("liquid3d", "min_gravity", c.min_gravity)?;
-                if !c.max_gravity.is_finite() {
-                    return Err(bad("liquid3d", "max_gravity", format!("must be finite, got {}", c.max_gravity)));
-                }
-                gravity_range("liquid3d", c.min_gravity, c.max_gravity, c.max_gravity_angle)
+                weightless_gravity_range("liquid3d", c.min_gravity, c.max_gravity, c.max_gravity_angle)
             }
             Family::Block3d(c) => {
                 positive("block3d", "particle_radius", c.particle_radius)?;
