@@ -32,58 +32,39 @@ fn zero() -> f64 {
 /// them to what the stress suite probes: gravity magnitude per scene (`min_gravity` ..
 /// `max_gravity`, gravity ×0 to ×3), the whole column thrown along the axis (`max_throw`, the
 /// wall-impact case), and every particle given its own velocity (`max_speed`, the kick case).
+///
+/// Missing keys take the values of `Column1d::default()`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Column1d {
-    #[serde(default = "c1_min")]
     pub min_particles: usize,
-    #[serde(default = "c1_max")]
     pub max_particles: usize,
-    #[serde(default = "c1_spacing")]
     pub spacing: f64,
-    #[serde(default)]
     pub free_fall: bool,
     /// Explicit particle counts: scene i uses `counts[i mod len]` (overrides min/max).
-    #[serde(default)]
     pub counts: Option<Vec<usize>>,
     /// Gravity magnitude range (pointing −y), m/s², drawn per scene (default 10 for both).
-    #[serde(default = "c1_g")]
     pub min_gravity: f64,
-    #[serde(default = "c1_g")]
     pub max_gravity: f64,
     /// The whole column's initial velocity is drawn from ±`max_throw`, m/s (default 0).
-    #[serde(default = "zero")]
     pub max_throw: f64,
     /// Each particle's initial velocity adds a draw from ±`max_speed`, m/s (default 0).
-    #[serde(default = "zero")]
     pub max_speed: f64,
 }
 impl Default for Column1d {
     fn default() -> Self {
         Column1d {
-            min_particles: c1_min(),
-            max_particles: c1_max(),
-            spacing: c1_spacing(),
+            min_particles: 1,
+            max_particles: 40,
+            spacing: 0.005,
             free_fall: false,
             counts: None,
-            min_gravity: c1_g(),
-            max_gravity: c1_g(),
+            min_gravity: 10.0,
+            max_gravity: 10.0,
             max_throw: 0.0,
             max_speed: 0.0,
         }
     }
-}
-fn c1_g() -> f64 {
-    10.0
-}
-fn c1_min() -> usize {
-    1
-}
-fn c1_max() -> usize {
-    40
-}
-fn c1_spacing() -> f64 {
-    0.005
 }
 
 /// 2D droplets: two discs flying at each other, with or without gravity (no walls without it).
