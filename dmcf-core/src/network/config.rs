@@ -98,8 +98,15 @@ pub struct NetworkConfig {
     /// Kernel of the output layer (ASCC, or the No-Sym CConv).
     #[serde(default = "out_kernel")]
     pub output_kernel_size: [usize; 3],
-    /// Search radius per level (`radii[0]` = r0, also the ASCC's and the loss's radius).
+    /// Search radius per level (`radii[0]` = r0, also the loss's radius and, unless
+    /// `output_radius` is set, the output layer's).
     pub radii: Vec<f32>,
+    /// Radius of the output layer (ASCC or the No-Sym CConv), metres; default `radii[0]`
+    /// (DMCF). A wider one gives every particle more pair partners, so that a load carried
+    /// through pairs (a column's weight on its floor) is shared by more of them. Hierarchical
+    /// variants only (an error for `cconv`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output_radius: Option<f32>,
     /// Voxel stride per level (`strides[0]` = 1: the full point set).
     pub strides: Vec<usize>,
     /// Base voxel size per axis (0 = axis collapsed); level s uses `voxel_size · strides[s]`.
@@ -238,6 +245,14 @@ impl NetworkConfig {
         if self.variant == Variant::Cconv && self.min_level_points > 0 {
             return Err(err("min_level_points", "the cconv (DLF) variant has one level: there is none to drop"));
         }
+        if let Some(r) = self.output_radius {
+            if self.variant == Variant::Cconv {
+                return Err(err("output_radius", "the cconv (DLF) variant has no separate output layer"));
+            }
+            if !(r.is_finite() && r > 0.0) {
+                return Err(err("output_radius", format!("must be positive, got {r}")));
+            }
+        }
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(err("dt", format!("must be positive, got {}", self.dt)));
         }
@@ -258,9 +273,15 @@ impl NetworkConfig {
         active_axes(self.dims)
     }
 
+    /// The output layer's radius: `output_radius`, else r0.
+    pub fn output_radius(&self) -> f32 {
+        self.output_radius.unwrap_or(self.radii[0])
+    }
+
     /// Boundary margin around the fluid bbox.
     pub fn margin(&self) -> f32 {
-        self.boundary_margin.unwrap_or(2.0 * self.radii.last().copied().unwrap_or(0.0))
+        let widest = self.radii.last().copied().unwrap_or(0.0).max(self.output_radius.unwrap_or(0.0));
+        self.boundary_margin.unwrap_or(2.0 * widest)
     }
 
     /// Channels of the fluid features `[1, v (3)] (+ g (3))`.
@@ -327,5 +348,25 @@ mod tests {
         assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "radii[1]");
         let t: toml::Table = "preset = 'liquid3d'\nweightless_frame = 'velocity'".parse().unwrap();
         assert_eq!(NetworkConfig::from_table(t).unwrap().weightless_frame, WeightlessFrame::Velocity);
+    }
+
+    #[test]
+    fn output_radius_defaults_to_r0_and_is_checked() {
+        let c = NetworkConfig::preset(Preset::Column1d);
+        assert_eq!((c.output_radius, c.output_radius()), (None, 0.01));
+        // Unset, it is not written either: saved configs read back unchanged.
+        assert!(!toml::to_string(&c).unwrap().contains("output_radius"));
+        let t: toml::Table = "preset = 'column1d'\noutput_radius = 0.04".parse().unwrap();
+        let c = NetworkConfig::from_table(t).unwrap();
+        assert_eq!((c.output_radius(), c.radii[0]), (0.04, 0.01), "r0 (the loss's radius) stays");
+        for (table, words) in [
+            ("preset = 'column1d'\noutput_radius = 0.0", "positive"),
+            ("preset = 'column1d'\noutput_radius = nan", "positive"),
+            ("preset = 'dlf'\noutput_radius = 0.1", "cconv"),
+        ] {
+            let e = NetworkConfig::from_table(table.parse().unwrap()).unwrap_err();
+            assert_eq!(e.key, "output_radius", "{e}");
+            assert!(e.message.contains(words), "{e}");
+        }
     }
 }

@@ -69,7 +69,7 @@ fn width(cfg: &NetworkConfig, layer: usize, level: usize) -> usize {
 
 /// The output layer's ASCC settings.
 pub fn ascc_config(cfg: &NetworkConfig, cin: usize) -> AsccConfig {
-    let mut a = AsccConfig::new(cin, cfg.active_axes().len(), cfg.radii[0]);
+    let mut a = AsccConfig::new(cin, cfg.active_axes().len(), cfg.output_radius());
     a.kernel_size = cfg.output_kernel_size;
     a.coordinate_mapping = cfg.coordinate_mapping;
     a.interpolation = cfg.interpolation;
@@ -79,7 +79,7 @@ pub fn ascc_config(cfg: &NetworkConfig, cin: usize) -> AsccConfig {
 
 /// The No-Sym output layer: a CConv with the ASCC's kernel, window and radius, self excluded.
 fn nosym_config(cfg: &NetworkConfig, cin: usize) -> CConvConfig {
-    let mut c = hidden_conv_config(cfg, cin, cfg.active_axes().len(), cfg.radii[0]);
+    let mut c = hidden_conv_config(cfg, cin, cfg.active_axes().len(), cfg.output_radius());
     c.kernel_size = cfg.output_kernel_size;
     c.window = cfg.output_window;
     c.ignore_query_point = true;
@@ -219,12 +219,16 @@ impl HierNet {
         // Neighbour counts of the fluid (level-0 points within r0 of a fluid particle): the
         // loss weights, and the level-0 rows the output layer reads.
         let counts = graph.counts(fluid_set, levels[0], cfg.radii[0], false)?;
-        // The output layer reads level 0 only within its radius r0 of the fluid: the last
-        // hierarchical layer and the output layer run on those rows (fluid first, then the
-        // walls near it, in level-0 order, so every sum keeps its order; see Skips::unused_rows).
+        // The output layer reads level 0 only within its radius (r0 unless set) of the fluid:
+        // the last hierarchical layer and the output layer run on those rows (fluid first, then
+        // the walls near it, in level-0 order, so every sum keeps its order; see
+        // Skips::unused_rows).
         let last = cfg.channels.len() - 1;
         let near: Option<(usize, Tensor<1, Int>)> = if skips.unused_rows && last >= 1 {
-            let rows: Vec<u32> = (0..n_all).filter(|&i| i < n || counts[i] > 0).map(|i| i as u32).collect();
+            let out_r = cfg.output_radius();
+            let reach = if out_r == cfg.radii[0] { None } else { Some(graph.counts(fluid_set, levels[0], out_r, false)?) };
+            let reached = reach.as_deref().unwrap_or(&counts[..]);
+            let rows: Vec<u32> = (0..n_all).filter(|&i| i < n || reached[i] > 0).map(|i| i as u32).collect();
             // Only where it drops a quarter of level 0 or more: the cut lists are copies of
             // the kept rows' edges (memory and a copy pass), worth it when the far rows'
             // convolutions they replace are a real share (a 100k block in its box keeps 92 %).

@@ -240,7 +240,8 @@ mod tests {
     /// The unused-rows skip with walls, where it drops rows: the 3D ASCC and No-Sym networks
     /// over a wide floor (most of it beyond r0 of the fluid, all of it kept by the boundary
     /// filter) give the same Δx and the same gradients (last hidden layer, input layer, output
-    /// layer) with the skip on and off.
+    /// layer) with the skip on and off, at the default output radius r0 and at 1.5 r0 (the
+    /// rows the output reads are then those within 1.5 r0).
     #[test]
     fn unused_rows_skip_is_exact_with_walls() {
         let ad = dev().autodiff();
@@ -255,9 +256,12 @@ mod tests {
             .count();
         // The skip engages where it drops a quarter of level 0 or more.
         assert!(near > 0 && 4 * (pos.len() + near) <= 3 * (pos.len() + wall.len()), "{near} walls near the fluid");
-        for variant in [Variant::Ascc, Variant::Nosym] {
+        for (variant, output_radius) in
+            [(Variant::Ascc, None), (Variant::Nosym, None), (Variant::Ascc, Some(1.5 * r0)), (Variant::Nosym, Some(1.5 * r0))]
+        {
             let mut cfg = NetworkConfig::preset(Preset::Liquid3d);
             cfg.variant = variant;
+            cfg.output_radius = output_radius;
             let mut net = Network::init_seeded(&cfg, &ad, 8);
             let run = |net: &Network| {
                 let input = StepInput {
@@ -269,8 +273,11 @@ mod tests {
                 };
                 let mut graph = StepGraph::new(&ad);
                 let dx = net.correction(&input, &mut graph).unwrap().correction;
-                // 12 lists, and with the skip the last layer's 3 onto the rows near the fluid.
-                assert_eq!(graph.num_lists(), if net.skips.unused_rows { 15 } else { 12 });
+                // 12 lists, and with the skip the last layer's 3 onto the rows near the fluid;
+                // a wider output radius (whose list replaces the r0 one, self excluded) adds
+                // the search that finds those rows.
+                let wide = usize::from(output_radius.is_some());
+                assert_eq!(graph.num_lists(), if net.skips.unused_rows { 15 + wide } else { 12 });
                 let grads = (dx.clone() * dx.clone()).sum().backward();
                 let h = net.hier.as_ref().unwrap();
                 let g = |p: &Param<Tensor<5>>| crate::testing::values(p.grad(&grads).unwrap());
@@ -287,7 +294,7 @@ mod tests {
                 let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 assert!(scale > 0.0, "{variant:?} part {k}: all zero");
                 let err = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-                assert!(err <= 1e-6 * scale, "{variant:?} part {k}: differs by {err} (scale {scale})");
+                assert!(err <= 1e-6 * scale, "{variant:?} ({output_radius:?}) part {k}: differs by {err} (scale {scale})");
             }
         }
     }
@@ -472,6 +479,28 @@ mod tests {
         nosym.variant = Variant::Nosym;
         let (dx, _) = correction(&Network::init(&nosym, &d), &pos, &vel, &[], &[]);
         assert!(momentum_ratio(&dx) > 1e-3, "No-Sym has no guarantee (ratio {})", momentum_ratio(&dx));
+    }
+
+    /// A wider output radius keeps the guarantee (pairs are pairs at any radius), changes the
+    /// step, and set to r0 it is the default network bit for bit. The 1D column, as in training.
+    #[test]
+    fn wider_output_radius_conserves_momentum() {
+        let d = dev();
+        let mut r = rng(9);
+        let pos: Vec<Point> = (0..40).map(|i| [0.0, 0.005 * i as f32 + r.gen_range(-1e-3..1e-3), 0.0]).collect();
+        let vel: Vec<Point> = (0..40).map(|_| [0.0, r.gen_range(-1.0..1.0), 0.0]).collect();
+        let cfg = NetworkConfig::preset(Preset::Column1d);
+        let dx = |output_radius: Option<f32>| {
+            let cfg = NetworkConfig { output_radius, ..cfg.clone() };
+            correction(&Network::init_seeded(&cfg, &d, 4), &pos, &vel, &[], &[]).0
+        };
+        let (base, same, wide) = (dx(None), dx(Some(0.01)), dx(Some(0.04)));
+        assert_eq!(base, same, "output_radius = r0 is the default");
+        assert!(base != wide, "the radius is used");
+        for (name, dx) in [("r0", &base), ("4 r0", &wide)] {
+            let ratio = momentum_ratio(dx);
+            assert!(ratio < 1e-6, "ASCC at {name}: |Σ Δx| / Σ |Δx| = {ratio}");
+        }
     }
 
     /// The parameter average of two ASCC networks ([`average::average`]) conserves momentum
