@@ -696,7 +696,8 @@ mod tests {
             assert_eq!(b.vel, Family::Column1d(wide.clone()).scene(5, i).vel, "deterministic");
         }
         // The draws cover their ranges.
-        let spread = |x: &[f64]| x.iter().cloned().fold(f64::MIN, f64::max) - x.iter().cloned().fold(f64::MAX, f64::min);
+        let spread =
+            |x: &[f64]| x.iter().cloned().fold(f64::MIN, f64::max) - x.iter().cloned().fold(f64::MAX, f64::min);
         assert!(spread(&gs) > 20.0 && spread(&throws) > 1.0, "{gs:?} {throws:?}");
         for (key, bad) in [
             ("max_speed", Column1d { max_speed: -1.0, ..rest.clone() }),

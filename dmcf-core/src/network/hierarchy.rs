@@ -226,7 +226,8 @@ impl HierNet {
         let last = cfg.channels.len() - 1;
         let near: Option<(usize, Tensor<1, Int>)> = if skips.unused_rows && last >= 1 {
             let out_r = cfg.output_radius();
-            let reach = if out_r == cfg.radii[0] { None } else { Some(graph.counts(fluid_set, levels[0], out_r, false)?) };
+            let reach =
+                if out_r == cfg.radii[0] { None } else { Some(graph.counts(fluid_set, levels[0], out_r, false)?) };
             let reached = reach.as_deref().unwrap_or(&counts[..]);
             let rows: Vec<u32> = (0..n_all).filter(|&i| i < n || reached[i] > 0).map(|i| i as u32).collect();
             // Only where it drops a quarter of level 0 or more: the cut lists are copies of

@@ -256,9 +256,12 @@ mod tests {
             .count();
         // The skip engages where it drops a quarter of level 0 or more.
         assert!(near > 0 && 4 * (pos.len() + near) <= 3 * (pos.len() + wall.len()), "{near} walls near the fluid");
-        for (variant, output_radius) in
-            [(Variant::Ascc, None), (Variant::Nosym, None), (Variant::Ascc, Some(1.5 * r0)), (Variant::Nosym, Some(1.5 * r0))]
-        {
+        for (variant, output_radius) in [
+            (Variant::Ascc, None),
+            (Variant::Nosym, None),
+            (Variant::Ascc, Some(1.5 * r0)),
+            (Variant::Nosym, Some(1.5 * r0)),
+        ] {
             let mut cfg = NetworkConfig::preset(Preset::Liquid3d);
             cfg.variant = variant;
             cfg.output_radius = output_radius;
@@ -294,7 +297,10 @@ mod tests {
                 let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 assert!(scale > 0.0, "{variant:?} part {k}: all zero");
                 let err = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-                assert!(err <= 1e-6 * scale, "{variant:?} ({output_radius:?}) part {k}: differs by {err} (scale {scale})");
+                assert!(
+                    err <= 1e-6 * scale,
+                    "{variant:?} ({output_radius:?}) part {k}: differs by {err} (scale {scale})"
+                );
             }
         }
     }
