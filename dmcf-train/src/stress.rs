@@ -278,9 +278,7 @@ impl Base<'_> {
                 let all = pos.iter().chain(&self.scene.boundary);
                 let (lo, hi) =
                     all.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), p| (l.min(p[axis]), h.max(p[axis])));
-                let m = &self.cfg.model;
-                let widest = m.radii.iter().copied().fold(m.output_radius(), f32::max);
-                let reach = m.channels.len() as f32 * widest;
+                let reach = self.cfg.model.channels.len() as f32 * self.cfg.model.widest_radius();
                 let step = hi - lo + reach;
                 let shift = |pts: &[Vec3], k: usize| -> Vec<Vec3> {
                     pts.iter()

@@ -121,7 +121,8 @@ pub struct NetworkConfig {
     /// Voxel lattice relative to the centroid.
     #[serde(default = "yes")]
     pub centralize: bool,
-    /// Keep boundary particles within the fluid bbox ± this margin (default `2 · radii.last()`).
+    /// Keep boundary particles within the fluid bbox ± this margin (default twice the widest
+    /// radius).
     #[serde(default)]
     pub boundary_margin: Option<f32>,
     /// Drop boundary particles outside the fluid bbox ± margin (DMCF); DLF uses all.
@@ -278,10 +279,14 @@ impl NetworkConfig {
         self.output_radius.unwrap_or(self.radii[0])
     }
 
-    /// Boundary margin around the fluid bbox.
+    /// The widest radius of any layer (the levels' and the output layer's), metres.
+    pub fn widest_radius(&self) -> f32 {
+        self.radii.iter().copied().fold(self.output_radius(), f32::max)
+    }
+
+    /// Boundary margin around the fluid bbox (default `2 · widest_radius()`).
     pub fn margin(&self) -> f32 {
-        let widest = self.radii.last().copied().unwrap_or(0.0).max(self.output_radius.unwrap_or(0.0));
-        self.boundary_margin.unwrap_or(2.0 * widest)
+        self.boundary_margin.unwrap_or(2.0 * self.widest_radius())
     }
 
     /// Channels of the fluid features `[1, v (3)] (+ g (3))`.
@@ -359,6 +364,10 @@ mod tests {
         let t: toml::Table = "preset = 'column1d'\noutput_radius = 0.04".parse().unwrap();
         let c = NetworkConfig::from_table(t).unwrap();
         assert_eq!((c.output_radius(), c.radii[0]), (0.04, 0.01), "r0 (the loss's radius) stays");
+        // The walls kept around the fluid reach twice the widest layer, the output one too.
+        assert_eq!((c.widest_radius(), c.margin()), (0.08, 0.16));
+        let wider = NetworkConfig { output_radius: Some(0.2), ..c.clone() };
+        assert_eq!((wider.widest_radius(), wider.margin()), (0.2, 0.4));
         for (table, words) in [
             ("preset = 'column1d'\noutput_radius = 0.0", "positive"),
             ("preset = 'column1d'\noutput_radius = nan", "positive"),
