@@ -1,5 +1,7 @@
 //! PNG pictures of frames: an orthographic x–y view (3D: projected along z; 1D: the column at
-//! the centre), prediction in blue over the truth in grey, boundary in black.
+//! the centre), prediction in blue over the truth in grey, boundary in black; and for 1D scenes,
+//! where a frame is a line of dots, a space–time picture of the whole rollout
+//! ([`trajectories`]: time to the right, the column's axis up).
 //!
 //! A picture is framed on the *scene* (boundary and initial fluid), not on wherever the points
 //! went: a rollout that loses a few particles metres away would otherwise shrink the whole box
@@ -82,6 +84,54 @@ pub fn scatter_framed(path: &Path, frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3]
     Ok(())
 }
 
+/// A space–time picture of a 1D rollout in a `size`² image: frame k of `frames` (`[N]` positions
+/// along the scene's axis, metres) is the pixel column `k · size / frames.len()`, height is up.
+/// Framed on `frame_on` (the walls and the initial fluid, with a 5 % margin) like
+/// [`scatter_framed`]; a position outside it is drawn on the top or bottom edge in [`OUTSIDE`].
+/// `walls` (positions along the same axis) are black rows across the whole picture. A column
+/// that holds still is a set of horizontal lines; one that jitters or loses particles shows where
+/// and from which frame. Written to a temp file and renamed.
+pub fn trajectories(path: &Path, frame_on: &[f32], walls: &[f32], frames: &[Vec<f32>], size: u32) -> Result<()> {
+    let finite = || frame_on.iter().copied().filter(|y| y.is_finite());
+    let (lo, hi) = finite().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), y| (l.min(y), h.max(y)));
+    let (centre, span) = if lo.is_finite() { ((lo + hi) / 2.0, (hi - lo).max(1e-6) * 1.05) } else { (0.5, 1.0) };
+    let s = size as f32;
+    let edge = (size.max(1) - 1) as i32;
+    // Pixel row of height `y`, and whether it lies outside the frame (then clamped onto the edge).
+    let row = |y: f32| -> Option<(i32, bool)> {
+        let py = (0.5 - (y - centre) / span) * s;
+        py.is_finite().then(|| (py.clamp(0.0, edge as f32) as i32, !(0.0..=edge as f32).contains(&py)))
+    };
+    let mut img = RgbImage::from_pixel(size, size, Rgb([255, 255, 255]));
+    for &w in walls {
+        if let Some((py, _)) = row(w) {
+            for x in 0..size {
+                img.put_pixel(x, py as u32, Rgb(WALL));
+            }
+        }
+    }
+    let n = frames.len().max(1);
+    for (k, frame) in frames.iter().enumerate() {
+        let px = ((k as f32 + 0.5) / n as f32 * s) as i32;
+        for &y in frame {
+            let Some((py, outside)) = row(y) else { continue };
+            let (colour, r) = if outside { (OUTSIDE, 1i32) } else { (PRED, 0) };
+            for dx in -r..=r {
+                for dy in -r..=r {
+                    let (x, y) = (px + dx, py + dy);
+                    if (0..=edge).contains(&x) && (0..=edge).contains(&y) {
+                        img.put_pixel(x as u32, y as u32, Rgb(colour));
+                    }
+                }
+            }
+        }
+    }
+    let tmp = path.with_extension("png.tmp");
+    img.save_with_format(&tmp, image::ImageFormat::Png).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
+}
+
 pub const PRED: [u8; 3] = [30, 90, 220];
 pub const TRUTH: [u8; 3] = [170, 170, 170];
 pub const WALL: [u8; 3] = [0, 0, 0];
@@ -126,6 +176,35 @@ mod tests {
         let w = width(&img, WALL);
         assert!(w <= 4, "walls span {w} columns when fitted to the escapee");
         assert_eq!(count(&img, OUTSIDE), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A still particle is a horizontal line, a particle that falls through the floor leaves the
+    /// picture in red at the bottom edge from the frame it left, and the walls are full rows.
+    #[test]
+    fn trajectories_show_time_to_the_right_and_escapes_in_red() {
+        let dir = std::env::temp_dir().join(format!("dmcf-trajectories-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (walls, start) = (vec![-0.1f32], vec![0.5f32, 1.0]);
+        // 64 frames: particle 0 holds still at 0.5; particle 1 falls 2 cm per frame from 1.0,
+        // leaving the frame (bottom -0.1 - 5 % margin) after about 57 frames.
+        let frames: Vec<Vec<f32>> = (0..64).map(|k| vec![0.5, 1.0 - 0.02 * k as f32]).collect();
+        let path = dir.join("t.png");
+        let mut frame_on = walls.clone();
+        frame_on.extend(&start);
+        trajectories(&path, &frame_on, &walls, &frames, 64).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        let row_of = |y: f32| ((0.5 - (y - 0.45) / (1.1 * 1.05)) * 64.0) as u32;
+        let still = row_of(0.5);
+        assert!((0..64).all(|x| img.get_pixel(x, still).0 == PRED), "the still particle spans row {still}");
+        let wall = row_of(-0.1);
+        assert!((0..64).all(|x| [WALL, PRED, OUTSIDE].contains(&img.get_pixel(x, wall).0)));
+        // Red only on the bottom rows and only on the right, after the particle left.
+        let red: Vec<(u32, u32)> = img.enumerate_pixels().filter(|p| p.2 .0 == OUTSIDE).map(|p| (p.0, p.1)).collect();
+        assert!(!red.is_empty());
+        assert!(red.iter().all(|&(x, y)| y >= 62 && x >= 55), "{red:?}");
+        // The falling particle starts at the top left.
+        assert_eq!(img.get_pixel(0, row_of(1.0)).0, PRED);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -22,7 +22,7 @@ use serde::Serialize;
 use crate::config::TrainConfig;
 use crate::dataset::{split_files, SceneData};
 use crate::eval::load_network;
-use crate::picture::{scatter_framed, PRED, TRUTH, WALL};
+use crate::picture::{scatter_framed, trajectories, PRED, TRUTH, WALL};
 
 /// Options of `dmcf stress`.
 #[derive(clap::Args, Debug)]
@@ -50,7 +50,8 @@ pub struct StressArgs {
     /// Report as JSON here (default `<train.out>/stress.json`).
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Pictures of each case's last frame (default `<train.out>/stress/`).
+    /// Pictures of each case's last frame; 1D: of the whole rollout, time to the right (default
+    /// `<train.out>/stress/`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     #[arg(long = "set")]
@@ -365,6 +366,15 @@ fn run_case(
     };
     let mut density = Vec::with_capacity(c.frames);
     let mut last = c.pos.clone();
+    // 1D: the picture is the whole rollout in space and time (a frame alone is a line of dots).
+    let axis = match base.cfg.model.active_axes() {
+        [a] if picture.is_some() => Some(*a),
+        _ => None,
+    };
+    let mut history: Vec<Vec<f32>> = Vec::new();
+    if let Some(a) = axis {
+        history.push(c.pos.iter().map(|p| p[a]).collect());
+    }
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         model.rollout(c, &mut |k, p, v| {
             rep.frames_done = k;
@@ -397,6 +407,9 @@ fn run_case(
                 *m = m.max(momentum_drift(p0, momentum(v, &c.mass), mass, c.scene.gravity, t, v0 + v_floor));
             }
             last = p.to_vec();
+            if let Some(a) = axis {
+                history.push(p.iter().map(|q| q[a]).collect());
+            }
         })
     }));
     match result {
@@ -452,7 +465,13 @@ fn run_case(
             }
         }
     }
-    if let Some(png) = picture {
+    if let (Some(png), Some(a)) = (picture, axis) {
+        if !c.pos.is_empty() {
+            let walls: Vec<f32> = c.scene.boundary.iter().map(|p| p[a]).collect();
+            let frame_on: Vec<f32> = walls.iter().copied().chain(c.pos.iter().map(|p| p[a])).collect();
+            let _ = trajectories(png, &frame_on, &walls, &history, 512);
+        }
+    } else if let Some(png) = picture {
         if !c.pos.is_empty() {
             // Framed on the case's scene, so escaped particles show as red marks on the edge.
             let (wall, start) = (&c.scene.boundary[..], &c.pos[..]);
