@@ -246,4 +246,15 @@ fn the_reference_solver_passes_its_stress_suite() {
     }
     let co = report.cases.iter().find(|c| c.case == "coincident").unwrap();
     assert!(co.error.as_deref().unwrap_or("").contains("coincide"), "{co:?}");
+    // A 1D case's picture is the rollout in space and time: one pixel column per frame (60 and
+    // the start) spread over the whole width (a last-frame picture would be one vertical line of
+    // dots at the centre), and nothing left the frame.
+    let png = image::open(dir.join("pics/long.png")).unwrap().to_rgb8();
+    let (pred, outside) = (dmcf_train::picture::PRED, dmcf_train::picture::OUTSIDE);
+    let cols: Vec<u32> =
+        (0..png.width()).filter(|&x| (0..png.height()).any(|y| png.get_pixel(x, y).0 == pred)).collect();
+    assert_eq!(cols.len(), 61, "{cols:?}");
+    let span = cols[cols.len() - 1] - cols[0] + 1;
+    assert!(span >= png.width() * 9 / 10, "the rollout spans {span} of {} pixel columns", png.width());
+    assert!(!png.pixels().any(|p| p.0 == outside), "no particle left the picture");
 }
