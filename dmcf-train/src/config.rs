@@ -130,6 +130,11 @@ pub struct TrainSection {
     /// … switching at these steps.
     #[serde(default = "d_warmup_bounds")]
     pub warmup_bounds: Vec<usize>,
+    /// Which ground-truth frames the warm-up and the unrolled steps are compared with:
+    /// `after` (the frames the state has reached) or `dmcf` (the original code's, one frame
+    /// behind after a full warm-up; see `unroll::WarmupTargets`).
+    #[serde(default)]
+    pub warmup_targets: crate::unroll::WarmupTargets,
     /// Warm-up stops early when the max-density error exceeds this and is rising.
     #[serde(default = "d_density")]
     pub max_density_error: f64,
@@ -246,6 +251,13 @@ fn d_one_step() -> bool {
 }
 fn d_split() -> String {
     "test".into()
+}
+
+impl TrainSection {
+    /// The per-frame loss's `fac`, `s` and `γ`.
+    pub fn loss_terms(&self) -> crate::unroll::LossTerms {
+        crate::unroll::LossTerms { factor: self.loss_factor, neighbor_scale: self.neighbor_scale, gamma: self.gamma }
+    }
 }
 
 impl Default for EvalSection {

@@ -22,3 +22,4 @@ pub mod schedule;
 pub mod stress;
 pub mod train_cmds;
 pub mod trainer;
+pub mod unroll;

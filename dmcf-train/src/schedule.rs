@@ -1,6 +1,6 @@
 //! The training schedules of method.md §6 as pure functions of the optimiser step: learning
-//! rate, rollout length T with the blending of a newly added frame, maximum warm-up, and the
-//! frame indices of the targets.
+//! rate, rollout length T with the blending of a newly added frame, and maximum warm-up (the
+//! frames each unrolled step is compared with: `unroll`).
 
 use crate::config::TrainSection;
 
@@ -35,14 +35,6 @@ pub fn window(t: &TrainSection, step: usize) -> (usize, Vec<f64>) {
 /// Maximum warm-up W at `step`.
 pub fn warmup_max(t: &TrainSection, step: usize) -> usize {
     t.warmup_max[stage(&t.warmup_bounds, step)]
-}
-
-/// Frame indices of the T targets for a sample that starts at ground-truth frame `start`, was
-/// warmed up for `warm` steps (the model's state is then at time `start + warm`): the ground
-/// truth *after* the warm-up, `start + warm + 1 ..= start + warm + T`. (DMCF's code compared
-/// against frames one step behind; method.md §6.)
-pub fn target_frames(start: usize, warm: usize, len: usize) -> Vec<usize> {
-    (1..=len).map(|k| start + warm + k).collect()
 }
 
 #[cfg(test)]
@@ -81,12 +73,5 @@ mod tests {
         assert_eq!(warmup_max(&t, 10_000), 5);
         assert_eq!(warmup_max(&t, 29_999), 10);
         assert_eq!(warmup_max(&t, 30_000), 20);
-    }
-
-    #[test]
-    fn targets_are_the_frames_after_the_warm_up() {
-        // Start at frame 4, 3 warm-up steps: the state is at frame 7; targets 8, 9, 10.
-        assert_eq!(target_frames(4, 3, 3), vec![8, 9, 10]);
-        assert_eq!(target_frames(0, 0, 2), vec![1, 2]);
     }
 }

@@ -16,9 +16,9 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use dmcf_core::network::rotation::{rotate_points, Rotation};
-use dmcf_core::simulator::{first_non_finite, host_points, rollout, step, tensor_points, Scene};
+use dmcf_core::simulator::{rollout, Scene};
 use dmcf_core::Network;
-use dmcf_data::metrics::{max_density_deviation, mean_distance};
+use dmcf_data::metrics::mean_distance;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -26,8 +26,8 @@ use rand_distr::{Distribution, Normal};
 use crate::checkpoint::{self, CheckpointMeta};
 use crate::config::TrainConfig;
 use crate::dataset::{read_split, SceneData};
-use crate::loss::frame_loss;
-use crate::schedule::{learning_rate, target_frames, warmup_max, window};
+use crate::schedule::{learning_rate, warmup_max, window};
+use crate::unroll::{unroll, UnrollSettings};
 use dmcf_core::device::BackendKind;
 
 type P3 = [f32; 3];
@@ -228,71 +228,43 @@ impl Trainer {
     ) -> Result<(Tensor<1>, usize)> {
         let t = &self.cfg.train;
         let sd = &self.train[plan.scene];
-        let (start, w, len) = (plan.start, plan.warmup, weights.len());
+        let start = plan.start;
         let scene = rotate_scene(&sd.scene, &plan.rotation);
         let rot = |p: &[P3]| rotate_points(&plan.rotation, p);
-
-        // Warm-up without gradients.
-        let mut pos = rot(&sd.frames[start].pos);
-        let mut vel = rot(&sd.frames[start].vel);
-        let mut warm = 0;
-        let mut last_err = f64::INFINITY;
-        // The model's device: the trainer's, or a data-parallel worker's.
-        let dev_inner = model.device();
-        let dev = dev_inner.clone().autodiff();
-        while warm < w {
-            let s = step(inference, &scene, tensor_points(&pos, &dev_inner), tensor_points(&vel, &dev_inner), warm)
-                .with_context(|| format!("warm-up of {} at frame {}", sd.name(), start + warm))?;
-            let p = host_points(s.pos);
-            let truth = rot(&sd.frames[start + warm + 1].pos);
-            let err = max_density_deviation(&p, &truth, &scene.boundary, self.cfg.model.radii[0]);
-            pos = p;
-            vel = host_points(s.vel);
-            warm += 1;
-            if err > t.max_density_error && err > last_err {
-                break;
-            }
-            last_err = err;
-        }
-
-        // Jitter on the input positions (drawn in `plan_sample`).
-        if !plan.jitter.is_empty() {
-            let axes = self.cfg.model.active_axes();
+        let truth = |offset: usize| rot(&sd.frames[start + offset].pos);
+        let axes = self.cfg.model.active_axes();
+        let jitter = |pos: &mut [P3]| {
             let mut noise = plan.jitter.iter();
+            if plan.jitter.is_empty() {
+                return;
+            }
             for p in pos.iter_mut() {
                 for &a in axes {
                     p[a] += *noise.next().expect("one draw per particle and axis");
                 }
             }
-        }
-
-        // T frames with gradients, against the frames after the warm-up.
-        let targets = target_frames(start, warm, len);
-        let mut p = tensor_points(&pos, &dev);
-        let mut v = tensor_points(&vel, &dev);
-        let mut sample: Option<Tensor<1>> = None;
-        for (j, &f) in targets.iter().enumerate() {
-            let s = step(model, &scene, p, v, j).with_context(|| format!("step {k}: {} frame {f}", sd.name()))?;
-            let truth = tensor_points(&rot(&sd.frames[f].pos), &dev);
-            let l =
-                frame_loss(s.pos.clone(), truth, &s.output.fluid_neighbors, t.loss_factor, t.neighbor_scale, t.gamma)
-                    .mul_scalar(weights[j]);
-            sample = Some(match sample {
-                Some(a) => a + l,
-                None => l,
-            });
-            p = s.pos;
-            v = s.vel;
-        }
-        let wsum: f64 = weights.iter().sum();
-        let sample = sample.expect("T ≥ 1").div_scalar(wsum);
-        let value = dmcf_core::device::host_f32(sample.clone().detach())[0];
-        if !value.is_finite() {
-            let pred = host_points(p.detach());
-            let particle = first_non_finite(&pred).map(|i| format!("particle {i}")).unwrap_or("no particle".into());
-            bail!("step {k}: non-finite loss on scene {} (start frame {start}, {particle} non-finite)", sd.name());
-        }
-        Ok((sample, warm))
+        };
+        let settings = UnrollSettings {
+            warmup: plan.warmup,
+            max_density_error: t.max_density_error,
+            density_radius: self.cfg.model.radii[0],
+            weights,
+            loss: t.loss_terms(),
+            targets: t.warmup_targets,
+        };
+        let label = format!("step {k}: scene {} from frame {start}", sd.name());
+        let u = unroll(
+            model,
+            inference,
+            &scene,
+            rot(&sd.frames[start].pos),
+            rot(&sd.frames[start].vel),
+            &truth,
+            jitter,
+            &settings,
+            &label,
+        )?;
+        Ok((u.loss, u.warm))
     }
 
     /// Sum of the batch elements `plans` through `model`, divided by the batch size: this

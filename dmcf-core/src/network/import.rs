@@ -7,7 +7,7 @@
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use burn::module::Param;
+use burn::module::{Param, ParamId};
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -16,7 +16,7 @@ use safetensors::SafeTensors;
 use crate::ascc::Ascc;
 use crate::cconv::CConv;
 use crate::network::config::{NetworkConfig, Variant};
-use crate::network::hierarchy::{conv_slots, dense_slots};
+use crate::network::hierarchy::{conv_slots, dense_slots, ConvSlot};
 use crate::network::Network;
 
 /// Why an import failed: the file and the tensor.
@@ -169,20 +169,119 @@ pub fn import_dmcf(path: &Path, config: &NetworkConfig, device: &Device) -> Resu
         load_dense(&mut s, &h.fluid_dense, "model/fluid_dense/kernel", "model/fluid_dense/bias", false, device)?;
     h.obs_dense = load_dense(&mut s, &h.obs_dense, "model/obs_dense/kernel", "model/obs_dense/bias", false, device)?;
     for (k, slot) in conv_slots(config).iter().enumerate() {
-        let p = format!("model/convs/{}/{}/0/{}", slot.layer - 1, slot.out_level, slot.in_level);
+        let p = dmcf_conv_prefix(slot);
         h.convs[k] = load_conv(&mut s, &h.convs[k], &format!("{p}/kernel"), &format!("{p}/bias"), device)?;
     }
     for (k, &(layer, level)) in dense_slots(config).iter().enumerate() {
-        let p = format!("model/denses/{}/{}/0/{}", layer - 1, level, level);
+        let p = dmcf_dense_prefix(layer, level);
         h.denses[k] = load_dense(&mut s, &h.denses[k], &format!("{p}/kernel"), &format!("{p}/bias"), false, device)?;
     }
     let ascc = h.ascc.as_ref().expect("ascc variant");
     let shape = ascc.config.half_kernel_shape();
-    let half = tensor(s.take("model/sym_convs/0/kernel", &shape)?, shape, device);
-    h.ascc = Some(
-        Ascc::from_half_kernel(ascc.config.clone(), half)
-            .map_err(|e| s.err("model/sym_convs/0/kernel", e.to_string()))?,
-    );
+    let half = tensor(s.take(DMCF_ASCC_KERNEL, &shape)?, shape, device);
+    h.ascc =
+        Some(Ascc::from_half_kernel(ascc.config.clone(), half).map_err(|e| s.err(DMCF_ASCC_KERNEL, e.to_string()))?);
     s.finish(&[])?;
     Ok(net)
+}
+
+/// DMCF's name of the ASCC's trainable half kernel.
+const DMCF_ASCC_KERNEL: &str = "model/sym_convs/0/kernel";
+
+/// DMCF's variable path of a hidden CConv (HRNet layer i = a + 1, output level j, sub-conv 0,
+/// input level l: `model/convs/a/j/0/l`).
+fn dmcf_conv_prefix(slot: &ConvSlot) -> String {
+    format!("model/convs/{}/{}/0/{}", slot.layer - 1, slot.out_level, slot.in_level)
+}
+
+/// DMCF's variable path of a same-level dense of `layer` at `level`.
+fn dmcf_dense_prefix(layer: usize, level: usize) -> String {
+    format!("model/denses/{}/{}/0/{}", layer - 1, level, level)
+}
+
+/// A trainable tensor of the hierarchical `ascc` network under DMCF's variable name, as
+/// [`import_dmcf`] reads it (the tensor itself is in the same layout as the file's).
+#[derive(Debug, Clone)]
+pub struct DmcfVariable {
+    pub name: String,
+    pub id: ParamId,
+    pub shape: Vec<usize>,
+}
+
+fn variable<const D: usize>(name: String, p: &Param<Tensor<D>>) -> DmcfVariable {
+    DmcfVariable { name, id: p.id, shape: p.val().dims().to_vec() }
+}
+
+fn conv_variables(v: &mut Vec<DmcfVariable>, c: &CConv, prefix: &str) {
+    v.push(variable(format!("{prefix}/kernel"), &c.kernel));
+    v.extend(c.bias.as_ref().map(|b| variable(format!("{prefix}/bias"), b)));
+}
+
+fn dense_variables(v: &mut Vec<DmcfVariable>, d: &Linear, prefix: &str) {
+    v.push(variable(format!("{prefix}/kernel"), &d.weight));
+    v.extend(d.bias.as_ref().map(|b| variable(format!("{prefix}/bias"), b)));
+}
+
+/// Every trainable tensor of an `ascc` network by its DMCF name, in the file's key order of
+/// [`import_dmcf`] (input stage, hidden convs and denses, ASCC): what maps our parameters and
+/// their gradients onto the original's variables. `None` for the other variants, which have no
+/// DMCF counterpart.
+pub fn dmcf_variables(net: &Network) -> Option<Vec<DmcfVariable>> {
+    let h = net.hier.as_ref()?;
+    let ascc = h.ascc.as_ref()?;
+    let mut v = Vec::new();
+    conv_variables(&mut v, &h.fluid_conv, "model/fluid_convs");
+    conv_variables(&mut v, &h.obs_conv, "model/obs_convs");
+    dense_variables(&mut v, &h.fluid_dense, "model/fluid_dense");
+    dense_variables(&mut v, &h.obs_dense, "model/obs_dense");
+    for (c, slot) in h.convs.iter().zip(conv_slots(&net.config)) {
+        conv_variables(&mut v, c, &dmcf_conv_prefix(&slot));
+    }
+    for (d, (layer, level)) in h.denses.iter().zip(dense_slots(&net.config)) {
+        dense_variables(&mut v, d, &dmcf_dense_prefix(layer, level));
+    }
+    v.push(variable(DMCF_ASCC_KERNEL.to_string(), &ascc.half_kernel));
+    Some(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::network::Preset;
+
+    /// The exported names and shapes are exactly the published file's tensors, and each
+    /// names the parameter that was loaded from it.
+    #[test]
+    fn dmcf_variables_name_every_tensor_of_the_published_file() {
+        #[allow(deprecated)]
+        let dev = Device::ndarray();
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/dmcf/liquid3d_weights.safetensors");
+        let cfg = NetworkConfig::preset(Preset::Liquid3d);
+        let net = import_dmcf(&path, &cfg, &dev).unwrap();
+        let vars = dmcf_variables(&net).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        let mut file: Vec<String> = st.names().into_iter().map(String::from).collect();
+        file.sort();
+        let mut ours: Vec<String> = vars.iter().map(|v| v.name.clone()).collect();
+        ours.sort();
+        assert_eq!(ours, file);
+        for v in &vars {
+            assert_eq!(st.tensor(&v.name).unwrap().shape(), v.shape.as_slice(), "{}", v.name);
+        }
+        // The ASCC's id is its half kernel's, whose values are the file's.
+        let half = &net.hier.as_ref().unwrap().ascc.as_ref().unwrap().half_kernel;
+        let var = vars.iter().find(|v| v.name == DMCF_ASCC_KERNEL).unwrap();
+        assert_eq!(var.id, half.id);
+        let want: Vec<f32> = st
+            .tensor(DMCF_ASCC_KERNEL)
+            .unwrap()
+            .data()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        assert_eq!(crate::device::host_f32(half.val()), want);
+        let nosym = Network::init(&NetworkConfig { variant: Variant::Nosym, ..cfg }, &dev);
+        assert!(dmcf_variables(&nosym).is_none(), "No-Sym has no DMCF counterpart");
+    }
 }
