@@ -55,6 +55,18 @@ impl Fixture {
         t.data().chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap())).collect()
     }
 
+    /// The names of every tensor in the file.
+    pub fn names(&self) -> Vec<String> {
+        self.view().names().into_iter().map(String::from).collect()
+    }
+
+    /// A `[3]` F32 tensor as a point.
+    pub fn points_flat(&self, name: &str) -> [f32; 3] {
+        let (shape, v) = self.f32(name);
+        assert_eq!(shape, [3], "{name}");
+        [v[0], v[1], v[2]]
+    }
+
     /// An `[N, 3]` F32 tensor as points.
     pub fn points(&self, name: &str) -> Vec<[f32; 3]> {
         let (shape, v) = self.f32(name);
