@@ -235,7 +235,18 @@ fn the_reference_solver_passes_its_stress_suite() {
     let model = dmcf_train::stress::Model::Sph { solver: init.solver.clone(), frame_dt: init.frame_dt };
     let files = split_files(&dir.join("ds"), "test").unwrap();
     let scene = SceneData::read(&files[0], cfg.model.gravity).unwrap();
-    let cases = ["long", "noise", "kick", "gravity-x0", "gravity-x3", "tiled-x10", "wall-impact", "coincident"];
+    let cases = [
+        "long",
+        "noise",
+        "kick",
+        "gravity-x0",
+        "gravity-x3",
+        "tiled-x10",
+        "wall-impact",
+        "free-fall",
+        "weightless",
+        "coincident",
+    ];
     // Long enough (0.3 s) for the perturbations to settle before the last 10 % of the frames.
     let mut a = args(&dir.join("c.toml"), &cases);
     a.short_frames = 120;
@@ -257,6 +268,67 @@ fn the_reference_solver_passes_its_stress_suite() {
     let span = cols[cols.len() - 1] - cols[0] + 1;
     assert!(span >= png.width() * 9 / 10, "the rollout spans {span} of {} pixel columns", png.width());
     assert!(!png.pixels().any(|p| p.0 == outside), "no particle left the picture");
+}
+
+/// The wall-free cases check momentum on every family: on a 1D column and on a 2D obstacle
+/// scene, an ASCC network (corrections 100× the preset's, so that the network matters) keeps
+/// the momentum of a free fall and of a kicked weightless fluid to f32 round-off (below a tenth
+/// of the bound), and passes; the same network with a plain CConv output layer (No-Sym) drifts
+/// and fails the momentum bound.
+#[test]
+fn the_wall_free_cases_hold_an_ascc_networks_momentum_and_catch_a_nosym_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    std::fs::write(
+        dir.join("gen2d.toml"),
+        "[dataset]\nout = 'ds2d'\nframes = 3\nsplits = { test = 1 }\n\
+         [obstacles2d]\nspacing = 0.005\nbox_size = 0.2\nmax_obstacles = 1\n",
+    )
+    .unwrap();
+    generate(&GenerateConfig::from_file(&dir.join("gen2d.toml")).unwrap(), false).unwrap();
+    let families = [("column1d", "ds", "[0.0, 6.25e-4, 0.0]"), ("obstacles2d", "ds2d", "[6.25e-4, 6.25e-4, 0.0]")];
+    for (preset, ds, out_scale) in families {
+        let (mut drift, mut bound) = (Vec::new(), 0.0);
+        for variant in ["ascc", "nosym"] {
+            let name = format!("{preset}-{variant}");
+            let cfg = config(
+                dir,
+                &name,
+                &[
+                    &format!("model.preset='{preset}'"),
+                    &format!("model.variant='{variant}'"),
+                    &format!("model.out_scale={out_scale}"),
+                    &format!("data.dataset='{ds}'"),
+                ],
+            );
+            #[allow(deprecated)]
+            let dev = burn::tensor::Device::ndarray();
+            let net = Network::init_seeded(&cfg.model, &dev, 3);
+            let file = &split_files(&dir.join(ds), "test").unwrap()[0];
+            let scene = SceneData::read(file, cfg.model.gravity).unwrap();
+            let cases = ["free-fall", "weightless"];
+            let model = dmcf_train::stress::Model::Network(&net);
+            let report =
+                stress(&model, &cfg, &scene, &args(&dir.join(format!("{name}.toml")), &cases), &dir.join(&name))
+                    .unwrap();
+            bound = report.bounds.momentum_drift;
+            for c in &report.cases {
+                assert!(c.wall_free && c.error.is_none(), "{name} {}: {c:?}", c.case);
+                let d = c.max_momentum_drift.expect("no walls: momentum is checked");
+                eprintln!("{name} {}: momentum drift {d:.2e} over {} frames", c.case, c.frames_done);
+                let momentum_failed = c.failures.iter().any(|f| f.contains("momentum drift"));
+                assert_eq!(momentum_failed, d > report.bounds.momentum_drift, "{name} {}: {:?}", c.case, c.failures);
+                drift.push(d);
+            }
+        }
+        // The kicked weightless fluid interacts on every family (a free fall of a lattice at
+        // the radius's spacing need not).
+        let (ascc, nosym) = (drift[0].max(drift[1]), drift[3]);
+        // f32 round-off of corrections of a few mm per step: far below the bound.
+        assert!(ascc < bound / 10.0, "{preset}: the ASCC network's momentum drifts by {ascc:.2e}");
+        assert!(nosym > bound, "{preset}: No-Sym's weightless momentum drifts by only {nosym:.2e} (bound {bound:.0e})");
+    }
 }
 
 /// The linearised step carries the momentum guarantee: without walls an ASCC network's

@@ -3,6 +3,9 @@
 //! adversarial scenes — is rolled out and every frame is checked against stated bounds:
 //! non-finite values, particles that left the domain or tunnelled into a wall, the max-density
 //! error, kinetic energy against what the scene can release, and (without walls) momentum drift.
+//! Two cases take the walls away so that momentum is checked on every scene family:
+//! `free-fall` (the base fluid falling freely: the momentum must grow by exactly M g t) and
+//! `weightless` (no gravity, every particle kicked: the total momentum must stay as it is).
 //! A case that breaks a bound is reported with the bound, and the command exits non-zero.
 
 use std::path::{Path, PathBuf};
@@ -164,7 +167,7 @@ pub fn base_scene_file(cfg: &TrainConfig, scene: Option<&Path>) -> Result<PathBu
 }
 
 /// Every case, in the order they run.
-pub const CASES: [&str; 11] = [
+pub const CASES: [&str; 13] = [
     "long",
     "noise",
     "kick",
@@ -173,6 +176,8 @@ pub const CASES: [&str; 11] = [
     "gravity-rotated",
     "tiled-x10",
     "wall-impact",
+    "free-fall",
+    "weightless",
     "coincident",
     "single",
     "empty",
@@ -191,7 +196,8 @@ pub struct Bounds {
     /// Kinetic energy over the energy budget (initial KE + potential energy gravity can
     /// release + a floor of ½ M (0.1 spacing/dt)²), at every frame.
     pub energy_ratio: f64,
-    /// Momentum drift relative to M (|g| t + max |v0| + 0.1 spacing/dt), scenes without walls.
+    /// Momentum drift relative to M (|g| t + max |v0| + 0.1 spacing/dt), scenes without walls
+    /// (the wall-free cases, and base scenes without walls).
     pub momentum_drift: f64,
 }
 
@@ -202,6 +208,9 @@ pub struct CaseReport {
     pub particles: usize,
     pub frames: usize,
     pub adversarial: bool,
+    /// A wall-free momentum case (`free-fall`, `weightless`): its density is reported but not
+    /// bounded, as nothing holds the fluid together.
+    pub wall_free: bool,
     /// Why the case was not run (it does not apply to the scene).
     pub skipped: Option<String>,
     /// The error the rollout stopped with (non-finite state: step and particle).
@@ -247,6 +256,8 @@ struct CaseScene {
     scene: Scene,
     frames: usize,
     adversarial: bool,
+    /// The walls were taken away (a momentum case).
+    wall_free: bool,
 }
 
 /// The base scene and the scales derived from it.
@@ -301,7 +312,37 @@ impl Base<'_> {
     /// The base case with other positions, velocities or gravity.
     fn with(&self, pos: Vec<Vec3>, vel: Vec<Vec3>, gravity: [f32; 3], frames: usize) -> CaseScene {
         let mass = if pos.len() == self.pos.len() { self.mass.clone() } else { vec![self.mass[0]; pos.len()] };
-        CaseScene { pos, vel, mass, scene: Scene { gravity, ..self.scene.clone() }, frames, adversarial: false }
+        CaseScene {
+            pos,
+            vel,
+            mass,
+            scene: Scene { gravity, ..self.scene.clone() },
+            frames,
+            adversarial: false,
+            wall_free: false,
+        }
+    }
+
+    /// The base case without walls: momentum changes by the external force alone.
+    fn without_walls(&self, vel: Vec<Vec3>, gravity: [f32; 3], frames: usize) -> CaseScene {
+        let mut c = self.with(self.pos.clone(), vel, gravity, frames);
+        c.scene.boundary.clear();
+        c.scene.normals.clear();
+        c.wall_free = true;
+        c
+    }
+
+    /// Every velocity kicked by a quarter spacing per step in a random direction.
+    fn kicked(&self, rng: &mut impl Rng) -> Vec<Vec3> {
+        let axes = self.cfg.model.active_axes();
+        let unit = self.spacing / self.dt();
+        self.vel
+            .iter()
+            .map(|v| {
+                let d = direction(rng, axes);
+                [0, 1, 2].map(|a| v[a] + 0.25 * unit * d[a])
+            })
+            .collect()
     }
 
     fn build(&self, case: &str, long: usize, short: usize, seed: u64) -> Result<CaseScene, String> {
@@ -327,17 +368,7 @@ impl Base<'_> {
                     .collect();
                 self.with(pos, vel, g, short)
             }
-            "kick" => {
-                // Every particle kicked by a quarter spacing per step in a random direction.
-                let vel = vel
-                    .iter()
-                    .map(|v| {
-                        let d = direction(&mut rng, axes);
-                        [0, 1, 2].map(|a| v[a] + 0.25 * unit * d[a])
-                    })
-                    .collect();
-                self.with(pos, vel, g, short)
-            }
+            "kick" => self.with(pos, self.kicked(&mut rng), g, short),
             "gravity-x0" => self.with(pos, vel, [0.0; 3], short),
             "gravity-x3" => self.with(pos, vel, g.map(|c| 3.0 * c), short),
             "gravity-rotated" => {
@@ -386,6 +417,10 @@ impl Base<'_> {
                 let vel = vec![down.map(|c| c * 0.5 * unit); pos.len()];
                 self.with(pos, vel, g, short)
             }
+            // The walls taken away: the fluid falls freely under the base gravity.
+            "free-fall" => self.without_walls(vel, g, short),
+            // No walls and no gravity, every particle kicked: nothing outside acts on the fluid.
+            "weightless" => self.without_walls(self.kicked(&mut rng), [0.0; 3], short),
             "coincident" => {
                 let n = pos.len() as f32;
                 let c = [0, 1, 2].map(|a| pos.iter().map(|p| p[a]).sum::<f32>() / n);
@@ -435,6 +470,7 @@ fn run_case(
         particles: c.pos.len(),
         frames: c.frames,
         adversarial: c.adversarial,
+        wall_free: c.wall_free,
         max_momentum_drift: walls.is_empty().then_some(0.0),
         ..Default::default()
     };
@@ -521,7 +557,7 @@ fn run_case(
                 rep.first_lost_frame.unwrap_or(0)
             ));
         }
-        if !(rep.density_tail <= bounds.density_tail) {
+        if !c.wall_free && !(rep.density_tail <= bounds.density_tail) {
             rep.failures.push(format!(
                 "max-density error over the last 10 % {:.3} > {}",
                 rep.density_tail, bounds.density_tail
