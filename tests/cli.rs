@@ -241,3 +241,84 @@ fn average_writes_the_mean_of_its_checkpoints() {
     let (ok, _, stderr) = dmcf(&["average", &c, &files[0], "--out", &out]);
     assert!(!ok && stderr.contains("CHECKPOINTS"), "{stderr}");
 }
+
+/// Bad numeric options are errors naming the option, never a panic or a table of zeros.
+#[test]
+fn bad_numbers_are_errors_naming_the_option() {
+    for (args, option) in [
+        (vec!["compare", FILE, FILE, "--bins", "0"], "--bins"),
+        (vec!["compare", FILE, FILE, "--density-radius", "0"], "--density-radius"),
+        (vec!["compare", FILE, FILE, "--density-radius", "nan"], "--density-radius"),
+        (vec!["compare", FILE, FILE, "--dt", "0"], "--dt"),
+        (vec!["compare", FILE, FILE, "--dt", "-1"], "--dt"),
+        (vec!["compare", FILE, FILE, "--dt", "nan"], "--dt"),
+        (vec!["compare", FILE, FILE, "--gravity", "0,nan,0"], "--gravity"),
+        (vec!["vtk", FILE, "--out", "/nonexistent/never", "--radius", "0"], "--radius"),
+        (vec!["vtk", FILE, "--out", "/nonexistent/never", "--radius", "-1"], "--radius"),
+        (vec!["vtk", FILE, "--out", "/nonexistent/never", "--radius", "inf"], "--radius"),
+        (vec!["eval", "configs/dlf-pretrained.toml", "--set", "eval.frames=0"], "eval.frames"),
+        (vec!["train", "configs/quickstart.toml", "--set", "train.steps=0"], "train.steps"),
+        (vec!["train", "configs/quickstart.toml", "--set", "train.jitter=-1"], "train.jitter"),
+        (vec!["train", "configs/quickstart.toml", "--set", "train.loss_factor=nan"], "train.loss_factor"),
+    ] {
+        let (ok, _, err) = dmcf(&args);
+        assert!(!ok, "{args:?} succeeded");
+        assert!(err.contains(option) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+/// `--gravity` takes negative components in its documented form; a comparison of nothing, or of
+/// files at other time steps, is an error; a shorter prediction is compared on its frames with a
+/// warning; without a time step the position metrics are still computed.
+#[test]
+fn compare_checks_what_it_compares() {
+    for g in [["--gravity", "0,-9.81,0"], ["--gravity", "-1,-9.81,0"]] {
+        let (ok, out, err) = dmcf(&["compare", FILE, FILE, g[0], g[1]]);
+        assert!(ok && out.contains("3 frames compared"), "{g:?}: {err}");
+    }
+    let (ok, out, err) = dmcf(&["compare", FILE, FILE, "--gravity=0,-9.81,0"]);
+    assert!(ok && out.contains("3 frames compared"), "{err}");
+
+    let tmp = tempfile::tempdir().unwrap();
+    let frames = dmcf_data::read_frames(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(FILE).as_path()).unwrap();
+    let write = |name: &str, frames: &[dmcf_data::Frame]| {
+        let p = tmp.path().join(name);
+        dmcf_data::write_frames(&p, frames).unwrap();
+        p.display().to_string()
+    };
+    let empty = write("empty.msgpack.zst", &[]);
+    let (ok, _, err) = dmcf(&["compare", &empty, FILE]);
+    assert!(!ok && err.contains("nothing to compare"), "{err}");
+    let short = write("short.msgpack.zst", &frames[..2]);
+    let (ok, out, err) = dmcf(&["compare", &short, FILE]);
+    assert!(ok && out.contains("2 frames compared") && err.contains("comparing the first 2"), "{out} {err}");
+    // The same motion at 8× the time step: velocities 1/8 of the displacements' rate.
+    let slow: Vec<dmcf_data::Frame> = frames
+        .iter()
+        .map(|f| dmcf_data::Frame { vel: f.vel.iter().map(|v| v.map(|c| c / 8.0)).collect(), ..f.clone() })
+        .collect();
+    let slow = write("slow.msgpack.zst", &slow);
+    let (ok, _, err) = dmcf(&["compare", &slow, FILE]);
+    assert!(!ok && err.contains("s per frame") && err.contains("same instant"), "{err}");
+    // No time step to be had: every metric but the momentum change.
+    let still: Vec<dmcf_data::Frame> =
+        frames.iter().map(|f| dmcf_data::Frame { vel: vec![[0.0; 3]; f.len()], ..f.clone() }).collect();
+    let still = write("still.msgpack.zst", &still);
+    let (ok, out, err) = dmcf(&["compare", &still, &still, "--json"]);
+    assert!(ok && err.contains("momentum change is left out"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["mean"]["mean_distance"].as_f64(), Some(0.0));
+    assert!(v["frames"][1]["momentum_change"].is_null());
+}
+
+/// `inspect` takes the time step from the dataset's manifest, and says when it has none.
+#[test]
+fn inspect_takes_the_time_step_from_the_manifest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("ds/test/sim_0000_00.msgpack.zst");
+    std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+    std::fs::copy(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(FILE), &file).unwrap();
+    std::fs::write(tmp.path().join("ds/manifest.json"), r#"{"dt": 0.004}"#).unwrap();
+    let (ok, out, err) = dmcf(&["inspect", file.to_str().unwrap()]);
+    assert!(ok && out.contains("dt (dataset manifest) 0.004 s"), "{out} {err}");
+}

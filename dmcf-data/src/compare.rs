@@ -14,8 +14,9 @@ pub struct CompareOptions {
     pub density_radius: f32,
     /// Bins of the speed histograms.
     pub bins: usize,
-    /// Time step between frames, seconds (for the momentum change).
-    pub dt: f64,
+    /// Time step between frames, seconds: only the momentum change needs it (`None`: that
+    /// metric is left out; every other one is taken on positions and velocities alone).
+    pub dt: Option<f64>,
     /// Gravity, m/s² (for the momentum change).
     pub gravity: [f32; 3],
     /// Skip the exact EMD above this many particles (it is O(N²) memory-free but ~O(N^2.5) time).
@@ -115,6 +116,9 @@ pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<
     let boundary: Vec<[f32; 3]> =
         truth.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
     let n = pred.len().min(truth.len());
+    if n == 0 {
+        return Err(format!("nothing to compare: the prediction has {} frames, the truth {}", pred.len(), truth.len()));
+    }
     if let Some(t) = (0..n).find(|&t| pred[t].len() != truth[t].len()) {
         return Err(format!("frame {t}: prediction has {} particles, truth {}", pred[t].len(), truth[t].len()));
     }
@@ -126,8 +130,10 @@ pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<
             let (p, g) = (&pred[t], &truth[t]);
             let m = &opt.metrics;
             let emd = (m.emd && p.len() <= opt.emd_max_particles).then(|| emd_squared(&p.pos, &g.pos));
-            let momentum_change = (m.momentum && t > 0 && pred[t - 1].len() == p.len() && p.m.len() == p.len())
-                .then(|| metrics::momentum_change(&pred[t - 1].vel, &p.vel, &p.m, opt.dt, opt.gravity));
+            let momentum_change = opt
+                .dt
+                .filter(|_| m.momentum && t > 0 && pred[t - 1].len() == p.len() && p.m.len() == p.len())
+                .map(|dt| metrics::momentum_change(&pred[t - 1].vel, &p.vel, &p.m, dt, opt.gravity));
             let asked = |on: bool, f: &dyn Fn() -> f64| if on { f() } else { f64::NAN };
             FrameMetrics {
                 frame: t,
@@ -190,7 +196,7 @@ mod tests {
         let mut opt = CompareOptions {
             density_radius: 0.05,
             bins: 8,
-            dt: 0.01,
+            dt: Some(0.01),
             gravity: [0.0, -9.81, 0.0],
             emd_max_particles: 100,
             metrics: MetricSet::all(),

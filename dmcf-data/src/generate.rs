@@ -70,6 +70,13 @@ pub enum GenerateError {
     Data(#[from] DataError),
     #[error("scene {scene}: {source}")]
     Solver { scene: String, source: SolverError },
+    #[error(
+        "{}: the dataset there was generated with another config ({}); its scenes would be kept under \
+         a manifest that does not describe them: move the dataset away or set dataset.out to a new directory",
+        dir.display(),
+        differs.join(", ")
+    )]
+    OtherConfig { dir: PathBuf, differs: Vec<String> },
 }
 
 impl GenerateConfig {
@@ -162,6 +169,57 @@ pub fn simulate_scene(
     Ok(out)
 }
 
+/// The keys (dotted) where two configs differ, `dataset.out` aside (where a dataset lives is not
+/// what it holds).
+fn config_differences(a: &GenerateConfig, b: &GenerateConfig) -> Vec<String> {
+    fn walk(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+        match (a, b) {
+            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let null = serde_json::Value::Null;
+                    let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    walk(&key, x.get(k).unwrap_or(&null), y.get(k).unwrap_or(&null), out);
+                }
+            }
+            _ if a != b => out.push(format!("{prefix}: {a} there, {b} now")),
+            _ => {}
+        }
+    }
+    let value = |c: &GenerateConfig| {
+        let mut v = serde_json::to_value(c).expect("a config serialises");
+        if let Some(d) = v.get_mut("dataset").and_then(|d| d.as_object_mut()) {
+            d.remove("out");
+        }
+        v
+    };
+    let mut out = Vec::new();
+    walk("", &value(a), &value(b), &mut out);
+    out
+}
+
+/// A dataset already at `manifest_path`'s directory must be the one `cfg` makes: existing scenes
+/// are skipped, so they must come from the same config (an unreadable manifest beside scene
+/// files is an error too). No manifest: a new dataset.
+fn check_existing(manifest_path: &Path, cfg: &GenerateConfig) -> Result<(), GenerateError> {
+    let dir = manifest_path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let text = match std::fs::read_to_string(manifest_path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(DataError::io(manifest_path, e).into()),
+    };
+    let old: Manifest = serde_json::from_str(&text).map_err(|e| GenerateError::OtherConfig {
+        dir: dir.clone(),
+        differs: vec![format!("its manifest.json does not read as one: {e}")],
+    })?;
+    let differs = config_differences(&old.config, cfg);
+    if differs.is_empty() {
+        Ok(())
+    } else {
+        Err(GenerateError::OtherConfig { dir, differs })
+    }
+}
+
 /// Generates the dataset of `cfg`; returns the number of scenes written (skipped ones excluded).
 pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, GenerateError> {
     let out = &cfg.dataset.out;
@@ -176,6 +234,7 @@ pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, Gene
         config: cfg.clone(),
     };
     let manifest_path = out.join("manifest.json");
+    check_existing(&manifest_path, cfg)?;
     write_atomic(&manifest_path, serde_json::to_string_pretty(&manifest).expect("manifest serialises").as_bytes())?;
 
     // Scene indices are global over the splits so that every scene of a dataset differs.
@@ -212,4 +271,40 @@ pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, Gene
     })?;
     bar.finish_and_clear();
     Ok(todo.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(dir: &Path, frames: usize) -> GenerateConfig {
+        let path = dir.join("gen.toml");
+        std::fs::write(
+            &path,
+            format!(
+                "[dataset]\nout = 'ds'\nframes = {frames}\nsplits = {{ train = 1 }}\n\
+                 [column1d]\nmin_particles = 2\nmax_particles = 3\n"
+            ),
+        )
+        .unwrap();
+        GenerateConfig::from_file(&path).unwrap()
+    }
+
+    /// A rerun of the same config skips what exists; another config over an existing dataset is
+    /// an error naming what differs, and leaves the manifest as it was.
+    #[test]
+    fn regenerating_with_another_config_is_an_error_not_a_lying_manifest() {
+        let d = tempfile::tempdir().unwrap();
+        assert_eq!(generate(&config(d.path(), 4), false).unwrap(), 1);
+        assert_eq!(generate(&config(d.path(), 4), false).unwrap(), 0, "the same config skips what exists");
+        let manifest = std::fs::read_to_string(d.path().join("ds/manifest.json")).unwrap();
+        let e = generate(&config(d.path(), 6), false).unwrap_err().to_string();
+        assert!(e.contains("dataset.frames: 4 there, 6 now") && e.contains("another config"), "{e}");
+        assert_eq!(std::fs::read_to_string(d.path().join("ds/manifest.json")).unwrap(), manifest, "unchanged");
+        // Moved elsewhere, the same config is the same dataset.
+        let mut moved = config(d.path(), 4);
+        moved.dataset.out = d.path().join("elsewhere");
+        std::fs::rename(d.path().join("ds"), &moved.dataset.out).unwrap();
+        assert_eq!(generate(&moved, false).unwrap(), 0);
+    }
 }

@@ -202,7 +202,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
     let opt = CompareOptions {
         density_radius: first.model.radii[0],
         bins: 64,
-        dt: frame_dt,
+        dt: Some(frame_dt),
         gravity: sd.scene.gravity,
         emd_max_particles: first.eval.emd_max_particles,
         // Metrics only when asked: the table shows distance and EMD.

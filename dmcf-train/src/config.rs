@@ -404,6 +404,29 @@ impl TrainConfig {
         if t.checkpoint_every == 0 {
             return Err("train.checkpoint_every: must be at least 1".into());
         }
+        // Counts that would make a run or a report of nothing.
+        for (key, v) in
+            [("train.steps", t.steps), ("train.validate_every", t.validate_every), ("eval.frames", self.eval.frames)]
+        {
+            if v == 0 {
+                return Err(format!("{key}: must be at least 1"));
+            }
+        }
+        let positive = [
+            ("train.max_density_error", t.max_density_error),
+            ("train.loss_factor", t.loss_factor),
+            ("train.gamma", t.gamma),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{key}: must be positive and finite, got {v}"));
+            }
+        }
+        for (key, v) in [("train.neighbor_scale", t.neighbor_scale), ("train.jitter", t.jitter as f64)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{key}: must be zero or positive and finite, got {v}"));
+            }
+        }
         let chosen: Vec<&str> = [("rotate", t.rotate), ("rotate_any", t.rotate_any), ("rotate_cube", t.rotate_cube)]
             .into_iter()
             .filter_map(|(k, on)| on.then_some(k))

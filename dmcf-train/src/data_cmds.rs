@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use dmcf_data::compare::{compare, CompareOptions};
-use dmcf_data::summary::{dataset_files, estimate_dt, summarize_file, FileSummary};
+use dmcf_data::summary::{dataset_files, file_dt, summarize_file, FileSummary};
+
+use crate::arg_values::{at_least_one, positive_f32, positive_f64, vector3};
 
 /// Options of `dmcf inspect`.
 #[derive(clap::Args, Debug)]
@@ -26,17 +28,20 @@ pub struct CompareArgs {
     /// Print JSON (every frame and the means) instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Time step between frames, seconds (default: estimated from the ground truth).
-    #[arg(long)]
+    /// Time step between frames, seconds, for the momentum change (default: the ground truth's
+    /// dataset manifest, else estimated from its frames; without one, the momentum change is
+    /// left out and every other metric is computed).
+    #[arg(long, value_parser = positive_f64, allow_hyphen_values = true)]
     pub dt: Option<f64>,
-    /// Gravity "x,y,z", m/s² (default: the ground truth's `grav`, else 0,-9.81,0).
-    #[arg(long, value_delimiter = ',', num_args = 3)]
-    pub gravity: Option<Vec<f32>>,
+    /// Gravity `x,y,z`, m/s², for the momentum change (default: the ground truth's `grav`, else
+    /// 0,-9.81,0); e.g. `--gravity=0,-9.81,0` or `--gravity 0,-9.81,0`.
+    #[arg(long, value_parser = vector3, allow_hyphen_values = true)]
+    pub gravity: Option<[f32; 3]>,
     /// Radius of the max-density metric, metres.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = positive_f32, allow_hyphen_values = true)]
     pub density_radius: f32,
-    /// Bins of the velocity histograms.
-    #[arg(long, default_value_t = 64)]
+    /// Bins of the velocity histograms (at least 1).
+    #[arg(long, default_value_t = 64, value_parser = at_least_one, allow_hyphen_values = true)]
     pub bins: usize,
     /// Skip the exact EMD for frames with more particles than this.
     #[arg(long, default_value_t = 20_000)]
@@ -55,9 +60,10 @@ fn print_summary(s: &FileSummary) {
         s.fluid_particles[0], s.fluid_particles[1], s.boundary_particles
     );
     println!("  fields {}", s.fields.join(", "));
-    match s.dt_estimate {
-        Some(dt) => println!("  dt (estimated from the frames) {dt:.6} s"),
-        None => println!("  dt unknown (fewer than two frames or no motion)"),
+    match (s.dt_manifest, s.dt_estimate) {
+        (Some(dt), _) => println!("  dt (dataset manifest) {dt} s"),
+        (None, Some(dt)) => println!("  dt (estimated from the frames) {dt:.6} s"),
+        (None, None) => println!("  dt unknown (no manifest; the frames do not determine it)"),
     }
     if let Some(g) = s.gravity {
         println!("  gravity {g:?} m/s²");
@@ -99,12 +105,45 @@ fn read(path: &Path) -> Result<Vec<dmcf_data::Frame>> {
 pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
     let pred = read(&args.pred)?;
     let truth = read(&args.truth)?;
-    let dt = match args.dt.or_else(|| estimate_dt(&truth)) {
-        Some(dt) if dt > 0.0 && dt.is_finite() => dt,
-        _ => bail!("{}: cannot estimate the time step from the frames; pass --dt", args.truth.display()),
-    };
-    let gravity = match &args.gravity {
-        Some(g) => [g[0], g[1], g[2]],
+    if pred.is_empty() || truth.is_empty() {
+        bail!(
+            "nothing to compare: {} has {} frames, {} has {}",
+            args.pred.display(),
+            pred.len(),
+            args.truth.display(),
+            truth.len()
+        );
+    }
+    let dt = args.dt.or_else(|| file_dt(&args.truth, &truth));
+    // Frame i is compared with frame i: both must be the same instants.
+    if let (Some(a), Some(b)) = (file_dt(&args.pred, &pred), dt) {
+        if (a - b).abs() > 0.05 * b {
+            bail!(
+                "{} is {a} s per frame, {} {b} s: frame i would not be compared with the same instant",
+                args.pred.display(),
+                args.truth.display()
+            );
+        }
+    }
+    if pred.len() != truth.len() {
+        eprintln!(
+            "warning: {} has {} frames, {} {}: comparing the first {}",
+            args.pred.display(),
+            pred.len(),
+            args.truth.display(),
+            truth.len(),
+            pred.len().min(truth.len())
+        );
+    }
+    if dt.is_none() {
+        eprintln!(
+            "warning: {}: no time step (no manifest, and the frames do not determine it): the momentum \
+             change is left out; pass --dt",
+            args.truth.display()
+        );
+    }
+    let gravity = match args.gravity {
+        Some(g) => g,
         None => truth.first().and_then(|f| f.grav).unwrap_or([0.0, -9.81, 0.0]),
     };
     let opt = CompareOptions {
@@ -121,7 +160,8 @@ pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&c)?);
         return Ok(());
     }
-    println!("{} frames compared (dt {dt} s, gravity {gravity:?})", c.frames.len());
+    let dt = dt.map_or("unknown".to_string(), |dt| format!("{dt} s"));
+    println!("{} frames compared (dt {dt}, gravity {gravity:?})", c.frames.len());
     println!(
         "{:>6} {:>12} {:>12} {:>12} {:>10} {:>10} {:>12} {:>12}",
         "frame", "mean dist", "rmse", "emd", "v-JSD", "ρmax dev", "com err", "Δmomentum"
@@ -177,7 +217,7 @@ pub struct VtkArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Support radius of the density field, metres (default: twice the median particle spacing).
-    #[arg(long)]
+    #[arg(long, value_parser = positive_f32, allow_hyphen_values = true)]
     pub radius: Option<f32>,
 }
 

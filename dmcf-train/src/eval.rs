@@ -187,7 +187,7 @@ pub fn evaluate_with(
         let opt = CompareOptions {
             density_radius: cfg.model.radii[0],
             bins: 64,
-            dt: cfg.model.dt as f64,
+            dt: Some(cfg.model.dt as f64),
             gravity: sd.scene.gravity,
             emd_max_particles: cfg.eval.emd_max_particles,
             metrics: MetricSet::parse(&cfg.eval.metrics).map_err(anyhow::Error::msg)?,

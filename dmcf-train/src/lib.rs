@@ -4,6 +4,7 @@
 //! `dmcf` command-line tool: `demo`, `generate`, `inspect`, `compare`, `vtk`, `train`, `eval`,
 //! `rollout`, `stress`, `linearise`, `bench`, `average`.
 
+pub mod arg_values;
 pub mod average;
 pub mod baseline;
 pub mod bench;
