@@ -124,6 +124,22 @@ pub fn rollout(
     device: &Device,
     mut each: impl FnMut(usize, &[Point], &[Point], &StepOutput),
 ) -> Result<Vec<StepTimes>, SimError> {
+    rollout_while(network, scene, pos0, vel0, frames, device, |k, p, v, out| {
+        each(k, p, v, out);
+        true
+    })
+}
+
+/// [`rollout`] that stops early, after the step where `each` returns false.
+pub fn rollout_while(
+    network: &Network,
+    scene: &Scene,
+    pos0: &[Point],
+    vel0: &[Point],
+    frames: usize,
+    device: &Device,
+    mut each: impl FnMut(usize, &[Point], &[Point], &StepOutput) -> bool,
+) -> Result<Vec<StepTimes>, SimError> {
     let mut pos = tensor_points(pos0, device);
     let mut vel = tensor_points(vel0, device);
     let mut times = Vec::with_capacity(frames);
@@ -153,7 +169,9 @@ pub fn rollout(
         if let Some(i) = first_non_finite(&v) {
             return Err(SimError::NonFinite { step: k, particle: i, field: "velocity", value: v[i] });
         }
-        each(k + 1, &p, &v, &s.output);
+        if !each(k + 1, &p, &v, &s.output) {
+            break;
+        }
         pos = s.pos;
         vel = s.vel;
     }

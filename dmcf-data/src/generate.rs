@@ -5,7 +5,6 @@
 
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -255,12 +254,14 @@ pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, Gene
         })
         .filter(|(_, _, p)| !p.exists())
         .collect();
-    let bar = if show_progress { ProgressBar::new(todo.len() as u64) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} generate [{bar:30}] {pos}/{len} scenes, {elapsed} elapsed, eta {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
+    let bar = crate::progress::Progress::new(
+        "generate",
+        "scenes",
+        todo.len() as u64,
+        show_progress,
+        "{spinner} generate [{bar:30}] {pos}/{len} scenes, {elapsed} elapsed, eta {eta}",
     );
+    bar.set_position(0);
     todo.par_iter().try_for_each(|(_, i, path)| -> Result<(), GenerateError> {
         let scene_id = format!("sim_{i:04}");
         let frames = simulate_scene(family, cfg.dataset.seed, *i, cfg.dataset.frames, &scene_id)
@@ -269,7 +270,7 @@ pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, Gene
         bar.inc(1);
         Ok(())
     })?;
-    bar.finish_and_clear();
+    bar.finish();
     Ok(todo.len())
 }
 

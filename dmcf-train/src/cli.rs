@@ -47,6 +47,7 @@ pub enum Command {
 /// Parses the arguments and runs the subcommand.
 pub fn main() -> Result<()> {
     let cli = Cli::parse();
+    crate::interrupt::install();
     match cli.command {
         Command::Demo(args) => crate::demo::run(&args),
         Command::Generate(args) => crate::data_cmds::generate(&args),

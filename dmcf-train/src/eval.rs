@@ -71,16 +71,7 @@ pub fn predict_timed(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec
             levels.first_counts = out.level_counts.clone();
         }
         levels.mean_used += out.levels_used as f64 / steps.max(1) as f64;
-        frames.push(Frame {
-            frame_id: f0.frame_id + k as i64,
-            scene_id: f0.scene_id.clone(),
-            pos: p.to_vec(),
-            vel: v.to_vec(),
-            m: f0.m.clone(),
-            viscosity: f0.viscosity.clone(),
-            grav: f0.grav,
-            boundary: None,
-        })
+        frames.push(crate::rollout_checks::frame_from(f0, k, p, v));
     })
     .with_context(|| format!("rollout of {}", sd.file.display()))?;
     Ok((frames, times, levels))
@@ -242,7 +233,12 @@ pub fn print_report(r: &EvalReport) {
     }
 }
 
-/// `dmcf rollout`: `steps` steps from frame 0 of `scene`, frames written to `out`.
+/// `dmcf rollout`: rolls `scene` out for `steps` steps with `net` after checking the scene
+/// against the model (an error where it cannot run it, warnings where it was not made for it),
+/// with progress, and writes the predicted frames to `out/<scene>_pred.msgpack.zst` (plus
+/// `.vtp`/`.pvd` and PNG frames when asked). The frames computed are written also when the
+/// rollout stops early (a non-finite state, Ctrl-C); a rollout that stopped or blew up (particles
+/// left the domain, energy above the stress suite's bound) is an error after the write.
 pub fn rollout_scene(
     cfg: &TrainConfig,
     net: &Network,
@@ -253,8 +249,36 @@ pub fn rollout_scene(
     png: bool,
 ) -> Result<PathBuf> {
     let sd = SceneData::read(scene, cfg.model.gravity)?;
-    let (mut pred, sps) = predict(net, &sd, steps)?;
-    if let Some(b) = sd.frames[0].boundary.clone() {
+    for w in crate::rollout_checks::check_scene(&cfg.model, &sd).map_err(anyhow::Error::msg)? {
+        eprintln!("warning: {w}");
+    }
+    let f0 = &sd.frames[0];
+    let mut pred = vec![f0.clone()];
+    let mut watch = crate::rollout_checks::Watch::new(&cfg.model, &sd);
+    let bar = dmcf_data::progress::Progress::new(
+        "rollout",
+        "steps",
+        steps as u64,
+        true,
+        "{bar:30} {pos}/{len} steps ETA {eta}",
+    );
+    bar.set_position(0);
+    let t0 = std::time::Instant::now();
+    let result =
+        dmcf_core::simulator::rollout_while(net, &sd.scene, &f0.pos, &f0.vel, steps, &net.device(), |k, p, v, _| {
+            pred.push(crate::rollout_checks::frame_from(f0, k, p, v));
+            watch.frame(k, p, v);
+            bar.inc(1);
+            !crate::interrupt::requested()
+        });
+    let done = pred.len() - 1;
+    if done < steps {
+        bar.abandon();
+    } else {
+        bar.finish();
+    }
+    let sps = t0.elapsed().as_secs_f64() / done.max(1) as f64;
+    if let Some(b) = f0.boundary.clone() {
         pred[0].boundary = Some(b);
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -272,6 +296,14 @@ pub fn rollout_scene(
             scatter_framed(&out.join(format!("{stem}_{k:05}.png")), &scene, &layers, 512)?;
         }
     }
-    println!("{}: {steps} steps, {:.4} s per step → {}", sd.name(), sps, file.display());
+    println!("{}: {done} of {steps} steps, {sps:.4} s per step → {}", sd.name(), file.display());
+    result
+        .with_context(|| format!("rollout of {} stopped after {done} steps (those are written)", sd.file.display()))?;
+    if done < steps {
+        bail!("interrupted after {done} of {steps} steps (those are written to {})", file.display());
+    }
+    if let Some(why) = watch.verdict() {
+        bail!("the rollout of {} blew up: {why} (the frames are written to {})", sd.name(), file.display());
+    }
     Ok(file)
 }

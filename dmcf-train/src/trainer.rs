@@ -428,10 +428,12 @@ impl Trainer {
             .append(true)
             .open(&log_path)
             .with_context(|| format!("opening {}", log_path.display()))?;
-        let bar =
-            if show_progress { indicatif::ProgressBar::new(end as u64) } else { indicatif::ProgressBar::hidden() };
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} ETA {eta}").expect("valid template"),
+        let bar = dmcf_data::progress::Progress::new(
+            "train",
+            "steps",
+            end as u64,
+            show_progress,
+            "{bar:30} {pos}/{len} {msg} ETA {eta}",
         );
         bar.set_position(self.step as u64);
         while self.step < end {
@@ -464,6 +466,17 @@ impl Trainer {
                 self.save(best)?;
             } else if best {
                 checkpoint::save(&out.join("best.ckpt"), &self.meta(), &self.model, None)?;
+            }
+            if crate::interrupt::requested() {
+                bar.abandon();
+                if !(self.step % self.cfg.train.checkpoint_every == 0 || last) {
+                    self.save(false)?;
+                }
+                bail!(
+                    "interrupted after step {}: saved {} (continue with --resume)",
+                    self.step,
+                    out.join("last.ckpt").display()
+                );
             }
         }
         bar.finish();
