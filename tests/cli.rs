@@ -15,7 +15,7 @@ const FILE: &str = "tests/fixtures/msgpack/sim_0000_00.msgpack.zst";
 
 #[test]
 fn inspect_reports_the_reference_file() {
-    let (ok, out, err) = dmcf(&["inspect", FILE, "--json"]);
+    let (ok, out, err) = dmcf(&["inspect", FILE, "--json", "-"]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let s = &v[0];
@@ -31,7 +31,7 @@ fn inspect_reports_the_reference_file() {
 
 #[test]
 fn compare_of_a_file_with_itself_is_zero() {
-    let (ok, out, err) = dmcf(&["compare", FILE, FILE, "--json"]);
+    let (ok, out, err) = dmcf(&["compare", FILE, FILE, "--json", "-"]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["frames"].as_array().unwrap().len(), 3);
@@ -304,7 +304,7 @@ fn compare_checks_what_it_compares() {
     let still: Vec<dmcf_data::Frame> =
         frames.iter().map(|f| dmcf_data::Frame { vel: vec![[0.0; 3]; f.len()], ..f.clone() }).collect();
     let still = write("still.msgpack.zst", &still);
-    let (ok, out, err) = dmcf(&["compare", &still, &still, "--json"]);
+    let (ok, out, err) = dmcf(&["compare", &still, &still, "--json", "-"]);
     assert!(ok && err.contains("momentum change is left out"), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["mean"]["mean_distance"].as_f64(), Some(0.0));

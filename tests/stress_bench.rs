@@ -162,7 +162,8 @@ fn the_command_prints_the_broken_bound_and_exits_non_zero() {
     let out = run("single,empty");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
     let out = run("sideways");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown case `sideways`"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("sideways") && err.contains("possible values: long"), "{err}");
 }
 
 /// The bench on a tiny column scene: the reference row has zero error, every SPH row and the

@@ -22,6 +22,16 @@ pub fn positive_f32(s: &str) -> Result<f32, String> {
     }
 }
 
+/// A real that is zero or positive, finite (`--gravity-scale`: 0 is the weightless case).
+pub fn non_negative_f32(s: &str) -> Result<f32, String> {
+    let v: f32 = s.trim().parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be zero or positive and finite, got {s}"))
+    }
+}
+
 /// A count of at least 1 (`--bins`, `--steps`, …).
 pub fn at_least_one(s: &str) -> Result<usize, String> {
     let v: usize = s.trim().parse().map_err(|_| format!("`{s}` is not a whole number"))?;

@@ -43,7 +43,7 @@ pub fn averaged_meta(cfg: &TrainConfig, inputs: &[(PathBuf, usize)]) -> Checkpoi
 
 /// Runs `dmcf average`.
 pub fn average_cmd(args: &AverageArgs) -> Result<()> {
-    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
     let dev = eval_device(&cfg)?;
     let mut nets = Vec::new();
     let mut inputs = Vec::new();

@@ -30,14 +30,14 @@ pub struct BenchArgs {
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// Frames to simulate.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = crate::arg_values::at_least_one)]
     pub frames: usize,
     /// SPH sub-step limits to bench, seconds (default: one frame, half a frame, and the ground
     /// truth's own limit).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = crate::arg_values::positive_f64, allow_hyphen_values = true)]
     pub sph_dt: Vec<f64>,
     /// Sub-step limit of the reference run (default: a quarter of the ground truth's).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::arg_values::positive_f64, allow_hyphen_values = true)]
     pub reference_dt: Option<f64>,
     /// Also time each network with every scene skip off (and each skip alone off).
     #[arg(long)]
@@ -47,7 +47,7 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',')]
     pub drop_levels: Vec<usize>,
     /// Time every network row this many times and keep the fastest (run-to-run noise).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::arg_values::at_least_one)]
     pub repeat: usize,
     /// Output directory (default `<train.out of the first config>/bench`).
     #[arg(long)]
@@ -171,7 +171,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
     let models: Vec<(PathBuf, Option<PathBuf>)> = args.configs.iter().map(|s| split_model(s)).collect();
     let cfgs: Vec<TrainConfig> = models
         .iter()
-        .map(|(c, _)| TrainConfig::from_file(c, &args.overrides).map_err(Into::into))
+        .map(|(c, _)| TrainConfig::from_command_line(c, &args.overrides).map_err(Into::into))
         .collect::<Result<_>>()?;
     let first = &cfgs[0];
     let file = match &args.scene {
@@ -329,7 +329,9 @@ pub fn bench_cmd(args: &BenchArgs) -> Result<()> {
     let report = bench(args)?;
     let out = match &args.out {
         Some(o) => o.clone(),
-        None => TrainConfig::from_file(&split_model(&args.configs[0]).0, &args.overrides)?.train.out.join("bench"),
+        None => {
+            TrainConfig::from_command_line(&split_model(&args.configs[0]).0, &args.overrides)?.train.out.join("bench")
+        }
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     dmcf_data::io::write_atomic(&out.join("bench.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;

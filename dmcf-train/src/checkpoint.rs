@@ -5,7 +5,6 @@
 //! the Burn module record (burnpack bytes), the Burn optimiser record (burnpack bytes; may be
 //! empty for an inference-only export).
 
-use std::io::Write;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
@@ -41,16 +40,14 @@ pub fn save(path: &Path, meta: &CheckpointMeta, model: &Network, optim: Option<&
         None => Vec::new(),
     };
     let json = serde_json::to_vec(meta)?;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(|| format!("temp file in {}", dir.display()))?;
-    tmp.write_all(MAGIC)?;
+    let mut bytes = Vec::with_capacity(MAGIC.len() + 24 + json.len() + m.len() + o.len());
+    bytes.extend_from_slice(MAGIC);
     for block in [&json[..], &m[..], &o[..]] {
-        tmp.write_all(&(block.len() as u64).to_le_bytes())?;
-        tmp.write_all(block)?;
+        bytes.extend_from_slice(&(block.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(block);
     }
-    tmp.as_file().sync_all()?;
-    tmp.persist(path).with_context(|| format!("renaming the checkpoint to {}", path.display()))?;
+    // Written as every other output is: atomically, with the same permissions.
+    dmcf_data::io::write_atomic(path, &bytes)?;
     Ok(())
 }
 
@@ -100,5 +97,28 @@ impl Loaded {
         optim
             .from_bytes(Bytes::from_bytes_vec(self.optim.clone()))
             .map_err(|e| anyhow::anyhow!("checkpoint optimizer record: {e:?}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dmcf_core::network::{NetworkConfig, Preset};
+
+    /// A checkpoint gets the permissions every other output gets (the umask's), not a
+    /// temporary file's owner-only ones, and reads back.
+    #[cfg(unix)]
+    #[test]
+    fn checkpoints_have_the_permissions_of_other_outputs() {
+        use std::os::unix::fs::PermissionsExt;
+        let d = tempfile::tempdir().unwrap();
+        #[allow(deprecated)]
+        let net = Network::init_seeded(&NetworkConfig::preset(Preset::Column1d), &burn::tensor::Device::ndarray(), 1);
+        let ck = d.path().join("last.ckpt");
+        save(&ck, &CheckpointMeta { step: 7, ..Default::default() }, &net, None).unwrap();
+        dmcf_data::io::write_atomic(&d.path().join("eval.json"), b"{}").unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&ck), mode(&d.path().join("eval.json")));
+        assert_eq!(load(&ck).unwrap().meta.step, 7);
     }
 }

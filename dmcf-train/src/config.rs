@@ -338,7 +338,69 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), S
     Ok(())
 }
 
+/// The keys whose values are paths (relative to the config file in the file).
+const PATH_KEYS: [&str; 7] =
+    ["data.dataset", "data.generate", "train.out", "train.init", "eval.dataset", "eval.generate", "weights.file"];
+
+/// A `--set` of a path key with a relative path, made absolute from the current directory: a
+/// path typed on the command line means what the shell around it means.
+fn cwd_relative(assignment: &str) -> String {
+    match assignment.split_once('=') {
+        Some((key, value)) if PATH_KEYS.contains(&key.trim()) => {
+            let raw = value.trim().trim_matches(|c| c == '"' || c == '\'');
+            let p = Path::new(raw);
+            match std::env::current_dir() {
+                Ok(cwd) if p.is_relative() => {
+                    let abs = normalize(&cwd.join(p));
+                    format!("{}={}", key.trim(), toml::Value::String(abs.display().to_string()))
+                }
+                _ => assignment.to_string(),
+            }
+        }
+        _ => assignment.to_string(),
+    }
+}
+
+/// `path` with `.` dropped and `dir/..` folded, lexically (for paths that are printed and
+/// compared; a `..` above the start is kept).
+pub fn normalize(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out: Vec<Component> = Vec::new();
+    for c in path.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir if matches!(out.last(), Some(Component::Normal(_))) => {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    if out.is_empty() {
+        PathBuf::from(".")
+    } else {
+        out.iter().collect()
+    }
+}
+
+/// Joins config-relative paths onto the config's directory, normalised.
+struct Resolver<'a>(&'a Path);
+
+impl Resolver<'_> {
+    fn join(&self, p: impl AsRef<Path>) -> PathBuf {
+        normalize(&self.0.join(p))
+    }
+}
+
 impl TrainConfig {
+    /// [`TrainConfig::from_file`] with overrides typed on the command line: a relative path
+    /// given to a path key (`--set train.out=runs/x`) is from the current directory, as the
+    /// shell around it means it; in the file, and in [`TrainConfig::from_file`]'s overrides,
+    /// paths are from the config file's directory.
+    pub fn from_command_line(path: &Path, overrides: &[String]) -> Result<Self, ConfigFileError> {
+        let overrides: Vec<String> = overrides.iter().map(|o| cwd_relative(o)).collect();
+        Self::from_file(path, &overrides)
+    }
+
     /// Reads `path` and applies `overrides` (`section.key=value`).
     pub fn from_file(path: &Path, overrides: &[String]) -> Result<Self, ConfigFileError> {
         let e = |message: String| ConfigFileError { file: path.to_path_buf(), message };
@@ -351,7 +413,7 @@ impl TrainConfig {
         let model = NetworkConfig::from_table(raw.model.clone()).map_err(|x| e(x.to_string()))?;
         let train: TrainSection =
             from_toml_table(raw.train.unwrap_or_default()).map_err(|(key, msg)| e(format!("train.{key}: {msg}")))?;
-        let dir = path.parent().unwrap_or(Path::new("."));
+        let dir = &Resolver(path.parent().unwrap_or(Path::new(".")));
         let mut data = raw.data;
         if let Some(d) = &mut data {
             d.dataset = dir.join(&d.dataset);
@@ -452,6 +514,25 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_are_normalised_and_command_line_ones_are_from_the_current_directory() {
+        assert_eq!(normalize(Path::new("a/b/../../configs/../data/x")), PathBuf::from("data/x"));
+        assert_eq!(normalize(Path::new("/w/e/../c/./d")), PathBuf::from("/w/c/d"));
+        assert_eq!(normalize(Path::new("../x")), PathBuf::from("../x"));
+        let (_d, path) = write("[data]\ndataset = '../ds'\n[model]\npreset = 'column1d'\n[train]\nout = 'runs/a'\n");
+        let cwd = std::env::current_dir().unwrap();
+        let sets = ["train.out=runs/x".to_string(), "data.dataset='/abs/ds'".into()];
+        let c = TrainConfig::from_command_line(&path, &sets).unwrap();
+        assert_eq!(c.train.out, cwd.join("runs/x"), "--set paths are from the current directory");
+        assert_eq!(c.data.unwrap().dataset, PathBuf::from("/abs/ds"));
+        let c = TrainConfig::from_file(&path, &sets).unwrap();
+        assert_eq!(c.train.out, path.parent().unwrap().join("runs/x"), "the library's overrides: from the file");
+        let c = TrainConfig::from_file(&path, &[]).unwrap();
+        assert_eq!(c.train.out, path.parent().unwrap().join("runs/a"), "file paths are from the file");
+        let ds = c.data.unwrap().dataset;
+        assert!(!ds.components().any(|c| c == std::path::Component::ParentDir), "normalised: {}", ds.display());
+    }
 
     fn write(text: &str) -> (tempfile::TempDir, PathBuf) {
         let d = tempfile::tempdir().unwrap();

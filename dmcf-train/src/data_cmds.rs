@@ -13,9 +13,9 @@ use crate::arg_values::{at_least_one, positive_f32, positive_f64, vector3};
 pub struct InspectArgs {
     /// A `*.msgpack.zst` file or a directory of them (searched recursively).
     pub path: PathBuf,
-    /// Print JSON instead of text.
+    /// Write the summaries as JSON here instead of printing text (`-`: standard output).
     #[arg(long)]
-    pub json: bool,
+    pub json: Option<PathBuf>,
 }
 
 /// Options of `dmcf compare`.
@@ -25,9 +25,10 @@ pub struct CompareArgs {
     pub pred: PathBuf,
     /// Ground-truth rollout (`*.msgpack.zst`), frame i against frame i.
     pub truth: PathBuf,
-    /// Print JSON (every frame and the means) instead of text.
+    /// Write the report (every frame and the means) as JSON here instead of printing the table
+    /// (`-`: standard output).
     #[arg(long)]
-    pub json: bool,
+    pub json: Option<PathBuf>,
     /// Time step between frames, seconds, for the momentum change (default: the ground truth's
     /// dataset manifest, else estimated from its frames; without one, the momentum change is
     /// left out and every other metric is computed).
@@ -84,8 +85,8 @@ pub fn inspect(args: &InspectArgs) -> Result<()> {
         vec![args.path.clone()]
     };
     let summaries = files.iter().map(|f| summarize_file(f)).collect::<Result<Vec<_>, _>>()?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summaries)?);
+    if let Some(json) = &args.json {
+        dmcf_data::io::write_atomic(json, format!("{}\n", serde_json::to_string_pretty(&summaries)?).as_bytes())?;
     } else {
         for s in &summaries {
             print_summary(s);
@@ -156,8 +157,8 @@ pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
     };
     let c = compare(&pred, &truth, &opt)
         .map_err(|e| anyhow::anyhow!("{} vs {}: {e}", args.pred.display(), args.truth.display()))?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&c)?);
+    if let Some(json) = &args.json {
+        dmcf_data::io::write_atomic(json, format!("{}\n", serde_json::to_string_pretty(&c)?).as_bytes())?;
         return Ok(());
     }
     let dt = dt.map_or("unknown".to_string(), |dt| format!("{dt} s"));

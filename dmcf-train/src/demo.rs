@@ -19,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
     /// Particles in the block.
-    #[arg(long, default_value_t = 8000)]
+    #[arg(long, default_value_t = 8000, value_parser = crate::arg_values::at_least_one)]
     pub n: usize,
     /// Backend: ndarray (CPU), wgpu (needs --features wgpu) or flex (CPU, needs --features flex).
     #[arg(long, default_value = "ndarray")]

@@ -496,6 +496,7 @@ fn grow(
 /// Options of `dmcf linearise`.
 #[derive(clap::Args, Debug)]
 pub struct LineariseArgs {
+    /// Training config (`configs/*.toml`): the model, its data and where its run lives.
     pub config: PathBuf,
     /// Checkpoint (default: the config's [weights], or the run's best.ckpt).
     #[arg(long)]
@@ -505,41 +506,43 @@ pub struct LineariseArgs {
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// The scene's gravity times this (3: the stress suite's `gravity-x3`).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = crate::arg_values::non_negative_f32, allow_hyphen_values = true)]
     pub gravity_scale: f32,
     /// Finite-difference step of the positions, in particle spacings (of the velocities: the
     /// same over dt).
-    #[arg(long, default_value_t = 0.005)]
+    #[arg(long, default_value_t = 0.005, value_parser = crate::arg_values::positive_f64, allow_hyphen_values = true)]
     pub eps: f64,
     /// Newton iterations towards the model's rest state (0: linearise at frame 0 as it is).
     #[arg(long, default_value_t = 10)]
     pub newton: usize,
     /// The growing modes' seed, in spacings: the largest particle displacement it starts from.
-    #[arg(long, default_value_t = 0.001)]
+    #[arg(long, default_value_t = 0.001, value_parser = crate::arg_values::positive_f64, allow_hyphen_values = true)]
     pub seed_amplitude: f64,
     /// Frames the seeded modes grow for.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::arg_values::at_least_one)]
     pub grow_frames: usize,
     /// A mode grows when |λ| > 1 + this.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, value_parser = crate::arg_values::positive_f64, allow_hyphen_values = true)]
     pub tolerance: f64,
     /// Largest state dimension 2·N·D accepted.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = crate::arg_values::at_least_one)]
     pub max_dim: usize,
-    /// Report as JSON here (default `<train.out>/linearise.json`).
+    /// Report as JSON here (`-`: standard output; default `<train.out>/linearise.json`).
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Exit non-zero when the seeded modes end farther than this many spacings from
     /// the rest state (or its rollout fails); without it the command only reports.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::arg_values::positive_f64, allow_hyphen_values = true)]
     pub max_amplitude: Option<f64>,
+    /// Override a config key: `--set section.key=value` (TOML value; repeatable; a relative
+    /// path is from the current directory).
     #[arg(long = "set")]
     pub overrides: Vec<String>,
 }
 
 /// `dmcf linearise`.
 pub fn linearise_cmd(args: &LineariseArgs) -> Result<()> {
-    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
     let file = base_scene_file(&cfg, args.scene.as_deref())?;
     let scene = SceneData::read(&file, cfg.model.gravity)?;
     // Networks only: our SPH solver's pressure iterations stop at a tolerance, so its step is

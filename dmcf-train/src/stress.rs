@@ -30,6 +30,7 @@ use crate::picture::{scatter_framed, trajectories, PRED, TRUTH, WALL};
 /// Options of `dmcf stress`.
 #[derive(clap::Args, Debug)]
 pub struct StressArgs {
+    /// Training config (`configs/*.toml`): the model, its data and where its run lives.
     pub config: PathBuf,
     /// Checkpoint (default: the config's [weights], or the run's best.ckpt).
     #[arg(long)]
@@ -38,25 +39,27 @@ pub struct StressArgs {
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// Frames of the long rollout (default 3200 in 1D/2D, 1000 in 3D).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::arg_values::at_least_one)]
     pub frames: Option<usize>,
     /// Frames of every other case.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = crate::arg_values::at_least_one)]
     pub short_frames: usize,
-    /// Run only these cases (comma-separated; default all). See `CASES`.
-    #[arg(long, value_delimiter = ',')]
+    /// Run only these cases (comma-separated; default all).
+    #[arg(long, value_delimiter = ',', value_parser = clap::builder::PossibleValuesParser::new(CASES))]
     pub cases: Vec<String>,
-    /// Seed of the perturbations (a case draws from seed + its index in `CASES`, whichever
-    /// cases are chosen).
+    /// Seed of the perturbations (a case draws from seed + its place in the list of
+    /// cases, whichever cases are chosen).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Report as JSON here (default `<train.out>/stress.json`).
+    /// Report as JSON here (`-`: standard output; default `<train.out>/stress.json`).
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Pictures of each case's last frame; 1D: of the whole rollout, time to the right (default
     /// `<train.out>/stress/`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Override a config key: `--set section.key=value` (TOML value; repeatable; a relative
+    /// path is from the current directory).
     #[arg(long = "set")]
     pub overrides: Vec<String>,
     /// Stress a baseline instead of the network: `sph` = our reference solver (its scene
@@ -64,7 +67,8 @@ pub struct StressArgs {
     /// ground truth's own), to check that the bounds hold for the physics itself.
     #[arg(long)]
     pub baseline: Option<String>,
-    #[arg(long)]
+    /// Largest sub-step of the SPH baseline, seconds (default: the ground truth's own).
+    #[arg(long, value_parser = crate::arg_values::positive_f64)]
     pub sph_dt: Option<f64>,
 }
 
@@ -673,7 +677,7 @@ fn print_case(r: &CaseReport) {
 
 /// `dmcf stress`.
 pub fn stress_cmd(args: &StressArgs) -> Result<()> {
-    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
     let file = base_scene_file(&cfg, args.scene.as_deref())?;
     let scene = SceneData::read(&file, cfg.model.gravity)?;
     let (loaded, what) = load_model(&cfg, &file, args.checkpoint.as_deref(), args.baseline.as_deref(), args.sph_dt)?;

@@ -14,7 +14,8 @@ use crate::trainer::Trainer;
 pub struct TrainArgs {
     /// Training config (`configs/*.toml`).
     pub config: PathBuf,
-    /// Override a key: `--set train.lr=5e-4` (repeatable).
+    /// Override a config key: `--set section.key=value` (TOML value; repeatable; a relative
+    /// path is from the current directory).
     #[arg(long = "set")]
     pub overrides: Vec<String>,
     /// Continue from `<train.out>/last.ckpt`.
@@ -28,14 +29,18 @@ pub struct TrainArgs {
 /// Options of `dmcf eval`.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
+    /// Training config (`configs/*.toml`): the model, its data and where its run lives.
     pub config: PathBuf,
     /// Checkpoint (default: the run's best.ckpt, or the config's [weights]).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Write the report as JSON here (default `<train.out>/eval-[<baseline>-]<dataset>-<split>.json`;
-    /// the pictures go to the directory of that name).
+    /// Write the report as JSON here (`-`: standard output; default
+    /// `<train.out>/eval-[<baseline>-]<dataset>-<split>.json`; the pictures go to the directory
+    /// of that name).
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Override a config key: `--set section.key=value` (TOML value; repeatable; a relative
+    /// path is from the current directory).
     #[arg(long = "set")]
     pub overrides: Vec<String>,
     /// Evaluate a baseline instead of a network: `sph` = our reference solver with sub-steps
@@ -43,13 +48,14 @@ pub struct EvalArgs {
     #[arg(long)]
     pub baseline: Option<String>,
     /// Largest sub-step of the SPH baseline, seconds (default: one frame).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::arg_values::positive_f64, allow_hyphen_values = true)]
     pub sph_dt: Option<f64>,
 }
 
 /// Options of `dmcf rollout`.
 #[derive(clap::Args, Debug)]
 pub struct RolloutArgs {
+    /// Training config (`configs/*.toml`): the model, its data and where its run lives.
     pub config: PathBuf,
     /// Checkpoint (default: the config's [weights], or the run's best.ckpt).
     #[arg(long)]
@@ -58,7 +64,7 @@ pub struct RolloutArgs {
     #[arg(long)]
     pub scene: PathBuf,
     /// Steps to simulate.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::arg_values::at_least_one)]
     pub steps: usize,
     /// Output directory.
     #[arg(long)]
@@ -69,6 +75,8 @@ pub struct RolloutArgs {
     /// Also write PNG frames (x–y view).
     #[arg(long)]
     pub png: bool,
+    /// Override a config key: `--set section.key=value` (TOML value; repeatable; a relative
+    /// path is from the current directory).
     #[arg(long = "set")]
     pub overrides: Vec<String>,
 }
@@ -102,7 +110,7 @@ pub(crate) fn ensure_eval_dataset(cfg: &TrainConfig) -> Result<()> {
 }
 
 pub fn train(args: &TrainArgs) -> Result<()> {
-    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
     ensure_dataset(&cfg)?;
     let mut trainer = Trainer::new(cfg.clone(), args.resume)?;
     println!(
@@ -146,7 +154,7 @@ pub fn eval_output_name(dataset: &Path, split: &str, baseline: Option<&str>) -> 
 }
 
 pub fn eval(args: &EvalArgs) -> Result<()> {
-    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
     ensure_eval_dataset(&cfg)?;
     let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
     let name = eval_output_name(&dataset, &cfg.eval.split, args.baseline.as_deref());
@@ -172,7 +180,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
 }
 
 pub fn rollout(args: &RolloutArgs) -> Result<()> {
-    let cfg = TrainConfig::from_file(&args.config, &args.overrides)?;
+    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
     let net = load_network(&cfg, args.checkpoint.as_deref())?;
     rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
     Ok(())

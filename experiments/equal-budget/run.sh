@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Issue 47, part 3, 2D: every arm of the equal-budget comparison, resumable (a run with a
+# last.ckpt continues bit-exactly; runs/ is not committed, see README.md for what is kept).
+#   DMCF=target/release/dmcf bash experiments/equal-budget/run.sh [ARM…]
+# ARM is <variant>-<configuration>-seed<k>: variants ascc, nosym; configurations `paper`
+# (WBC-SPH: 4 levels, out_scale dt²) and `2lvl` (2 levels, out_scale 1/128); and `cconv-seed<k>`
+# (DeepLagrangianFluids' network in 2D, its own configuration). Default: all ten.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+dmcf="${DMCF:-$here/../../target/release/dmcf}"
+
+arm_sets() {
+  case "$1" in
+    *-paper-*) echo "model.preset=obstacles2d" ;;
+    *-2lvl-*) echo "model.radii=[0.01,0.02] model.strides=[1,2] model.channels=[[8],[16,8],[32,16],[32]] model.out_scale=[0.0078125,0.0078125,0.0]" ;;
+    cconv-*) echo "model.preset=dlf model.dims=2 model.kernel_size=[1,4,4] model.radii=[0.01125] model.out_scale=[1.2e-4,1.2e-4,0.0] model.dt=0.0025" ;;
+    *) echo "unknown arm $1" >&2; exit 2 ;;
+  esac
+  case "$1" in
+    nosym-*) echo "model.variant=nosym" ;;
+  esac
+}
+
+arms=("$@")
+if [ ${#arms[@]} -eq 0 ]; then
+  for seed in 0 1; do
+    arms+=("ascc-paper-seed$seed" "nosym-paper-seed$seed" "ascc-2lvl-seed$seed" "nosym-2lvl-seed$seed" "cconv-seed$seed")
+  done
+fi
+for arm in "${arms[@]}"; do
+  seed="${arm##*-seed}"
+  sets=(--set "train.seed=$seed" --set "train.out=$here/runs/$arm")
+  for s in $(arm_sets "$arm"); do sets+=(--set "$s"); done
+  resume=()
+  [ -f "$here/runs/$arm/last.ckpt" ] && resume=(--resume)
+  echo "== $arm: ${sets[*]} ${resume[*]}"
+  "$dmcf" train "$here/obstacles2d.toml" "${sets[@]}" "${resume[@]}"
+done
