@@ -186,6 +186,18 @@ fn eval_reports_do_not_overwrite_the_training_report() {
     assert!(out.contains("eval-ds-valid.json"), "{out}");
     assert!(dir.join("run/eval-ds-valid.json").is_file() && dir.join("run/eval-ds-valid").is_dir());
     assert_eq!(std::fs::read(dir.join("run/eval.json")).unwrap(), trained, "the training's test report is untouched");
+
+    // Every report says what made it: the tool, the config and the model.
+    let valid: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("run/eval-ds-valid.json")).unwrap()).unwrap();
+    let p = &valid["provenance"];
+    assert!(p["tool"].as_str().is_some_and(|t| t.contains("commit") && t.contains("backends")), "{p}");
+    assert_eq!(p["config_sha256"].as_str().map(str::len), Some(64), "{p}");
+    assert!(p["model"].as_str().is_some_and(|m| m.contains("best.ckpt")), "{p}");
+    assert!(p["checkpoint_step"].as_u64().is_some_and(|k| (1..=100).contains(&k)), "{p}");
+    assert_eq!(sph["provenance"]["model"], "baseline sph");
+    let trained: serde_json::Value = serde_json::from_slice(&trained).unwrap();
+    assert_ne!(trained["provenance"]["config_sha256"], p["config_sha256"], "eval.split=valid changes the hash");
 }
 
 /// `dmcf average` writes the library's parameter average of its checkpoints (bit for bit), with

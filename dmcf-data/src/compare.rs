@@ -101,6 +101,18 @@ pub struct FrameMetrics {
     pub momentum_change: Option<f64>,
 }
 
+/// The table headers of the metrics, with units, as `dmcf eval` and `dmcf compare` print them
+/// (the JSON keys are the fields of [`FrameMetrics`]).
+pub mod labels {
+    pub const MEAN_DISTANCE: &str = "mean dist (m)";
+    pub const RMSE: &str = "RMSE (m)";
+    pub const EMD: &str = "EMD (m²)";
+    pub const VELOCITY_JSD: &str = "vel JSD";
+    pub const MAX_DENSITY: &str = "max-ρ dev";
+    pub const CENTRE_OF_MASS: &str = "CoM err (m)";
+    pub const MOMENTUM: &str = "Δmomentum (N)";
+}
+
 /// All frame metrics and their means.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {

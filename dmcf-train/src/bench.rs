@@ -334,7 +334,16 @@ pub fn bench_cmd(args: &BenchArgs) -> Result<()> {
         }
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    dmcf_data::io::write_atomic(&out.join("bench.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let provenance = args
+        .configs
+        .iter()
+        .map(|c| {
+            let (config, checkpoint) = split_model(c);
+            let cfg = TrainConfig::from_command_line(&config, &args.overrides)?;
+            crate::provenance::Provenance::new(&cfg, checkpoint.as_deref(), None)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    crate::provenance::write_report(&out.join("bench.json"), &report, &provenance)?;
     dmcf_data::io::write_atomic(&out.join("bench.csv"), csv(&report).as_bytes())?;
     crate::plot::pareto(&out.join("pareto.png"), &report)?;
     println!("raw numbers: {}/bench.{{csv,json}}  plot: {}", out.display(), out.join("pareto.png").display());

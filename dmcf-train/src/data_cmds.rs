@@ -163,15 +163,23 @@ pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
     }
     let dt = dt.map_or("unknown".to_string(), |dt| format!("{dt} s"));
     println!("{} frames compared (dt {dt}, gravity {gravity:?})", c.frames.len());
+    use dmcf_data::compare::labels as l;
     println!(
-        "{:>6} {:>12} {:>12} {:>12} {:>10} {:>10} {:>12} {:>12}",
-        "frame", "mean dist", "rmse", "emd", "v-JSD", "ρmax dev", "com err", "Δmomentum"
+        "{:>6} {:>13} {:>12} {:>12} {:>10} {:>10} {:>12} {:>14}",
+        "frame",
+        l::MEAN_DISTANCE,
+        l::RMSE,
+        l::EMD,
+        l::VELOCITY_JSD,
+        l::MAX_DENSITY,
+        l::CENTRE_OF_MASS,
+        l::MOMENTUM
     );
     let opt_fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4e}"));
     for f in c.frames.iter().chain(std::iter::once(&c.mean)) {
         let label = if f.frame == c.frames.len() { "mean".to_string() } else { f.frame.to_string() };
         println!(
-            "{label:>6} {:>12.4e} {:>12.4e} {:>12} {:>10.4} {:>10.4} {:>12.4e} {:>12}",
+            "{label:>6} {:>13.4e} {:>12.4e} {:>12} {:>10.4} {:>10.4} {:>12.4e} {:>14}",
             f.mean_distance,
             f.rmse,
             opt_fmt(f.emd),

@@ -206,13 +206,22 @@ pub fn evaluate_with(
 
 /// Prints a report as a table.
 pub fn print_report(r: &EvalReport) {
+    use dmcf_data::compare::labels as l;
     println!(
-        "{:<28} {:>6} {:>11} {:>11} {:>11} {:>9} {:>9} {:>10} {:>9}",
-        "scene", "frames", "mean dist", "RMSE", "EMD", "vel JSD", "max dens", "momentum", "s/step"
+        "{:<28} {:>6} {:>13} {:>11} {:>11} {:>9} {:>9} {:>13} {:>9}",
+        "scene",
+        "frames",
+        l::MEAN_DISTANCE,
+        l::RMSE,
+        l::EMD,
+        l::VELOCITY_JSD,
+        l::MAX_DENSITY,
+        l::MOMENTUM,
+        "s/step"
     );
     let row = |name: &str, frames: String, m: &FrameMetrics, sps: String| {
         println!(
-            "{:<28} {:>6} {:>11.3e} {:>11.3e} {:>11} {:>9.4} {:>9.4} {:>10} {:>9}",
+            "{:<28} {:>6} {:>13.3e} {:>11.3e} {:>11} {:>9.4} {:>9.4} {:>13} {:>9}",
             name,
             frames,
             m.mean_distance,

@@ -20,6 +20,7 @@ pub mod linear;
 pub mod loss;
 pub mod picture;
 pub mod plot;
+pub mod provenance;
 pub mod rollout_checks;
 pub mod schedule;
 pub mod stress;

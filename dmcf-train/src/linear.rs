@@ -556,7 +556,8 @@ pub fn linearise_cmd(args: &LineariseArgs) -> Result<()> {
     if let Some(dir) = json.parent() {
         std::fs::create_dir_all(dir)?;
     }
-    dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let p = crate::provenance::Provenance::new(&cfg, args.checkpoint.as_deref(), None)?;
+    crate::provenance::write_report(&json, &report, &p)?;
     println!("report: {}", json.display());
     if let Some(bound) = args.max_amplitude {
         report.saturation.within(bound, report.spacing).map_err(anyhow::Error::msg)?;

@@ -695,7 +695,8 @@ pub fn stress_cmd(args: &StressArgs) -> Result<()> {
     if let Some(dir) = json.parent() {
         std::fs::create_dir_all(dir)?;
     }
-    dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let p = crate::provenance::Provenance::new(&cfg, args.checkpoint.as_deref(), args.baseline.as_deref())?;
+    crate::provenance::write_report(&json, &report, &p)?;
     println!("report: {}", json.display());
     let failed: Vec<&str> = report.cases.iter().filter(|c| !c.passed()).map(|c| c.case.as_str()).collect();
     if !failed.is_empty() {

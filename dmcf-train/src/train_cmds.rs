@@ -130,7 +130,8 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         let report = evaluate(&cfg, &net, &out.join("eval"))?;
         print_report(&report);
         let json = out.join("eval.json");
-        dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+        let p = crate::provenance::Provenance::new(&cfg, Some(&out.join("best.ckpt")), None)?;
+        crate::provenance::write_report(&json, &report, &p)?;
         println!("metrics: {}  pictures: {}", json.display(), out.join("eval").display());
     }
     Ok(())
@@ -174,7 +175,8 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     };
     print_report(&report);
     let json = args.json.clone().unwrap_or_else(|| cfg.train.out.join(format!("{name}.json")));
-    dmcf_data::io::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let p = crate::provenance::Provenance::new(&cfg, args.checkpoint.as_deref(), args.baseline.as_deref())?;
+    crate::provenance::write_report(&json, &report, &p)?;
     println!("metrics: {}  pictures: {}", json.display(), pictures.display());
     Ok(())
 }
