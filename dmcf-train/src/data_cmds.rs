@@ -222,7 +222,8 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
 pub struct VtkArgs {
     /// A `*.msgpack.zst` file.
     pub file: PathBuf,
-    /// Output directory for `<name>_<frame>.vtp`.
+    /// Output directory for `<name>_<frame>.vtp` (binary above 10,000 points) and the series
+    /// `<name>.pvd` with each frame's time, for ParaView.
     #[arg(long)]
     pub out: PathBuf,
     /// Support radius of the density field, metres (default: twice the median particle spacing).
@@ -237,7 +238,14 @@ pub fn vtk(args: &VtkArgs) -> Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().trim_end_matches(".msgpack.zst").to_string())
         .unwrap_or_else(|| "frame".into());
-    let files = dmcf_data::vtk::write_vtp_series(&frames, &args.out, &stem, args.radius)?;
-    println!("{} frames written to {}", files.len(), args.out.display());
+    let dt = file_dt(&args.file, &frames);
+    let files = dmcf_data::vtk::write_vtp_series(&frames, &args.out, &stem, args.radius, dt)?;
+    let times = dt.map_or("frame numbers as times (no time step known)".to_string(), |dt| format!("{dt} s per frame"));
+    println!(
+        "{} frames written to {}; the series: {} ({times})",
+        files.len(),
+        args.out.display(),
+        args.out.join(format!("{stem}.pvd")).display()
+    );
     Ok(())
 }

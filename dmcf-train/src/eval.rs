@@ -16,7 +16,7 @@ use serde::Serialize;
 use crate::checkpoint;
 use crate::config::{TrainConfig, WeightsFormat};
 use crate::dataset::{read_split, SceneData};
-use crate::picture::{scatter_framed, PRED, TRUTH, WALL};
+use crate::picture::{picture, PRED, TRUTH, WALL};
 
 /// The inference device of `[train] backend` (an error naming the config when that backend
 /// is not compiled in).
@@ -188,7 +188,9 @@ pub fn evaluate_with(
         let last = pred.last().expect("frame 0 at least");
         let (wall, truth) = (&sd.scene.boundary[..], &sd.frames[steps].pos[..]);
         let scene = [wall, &sd.frames[0].pos[..], truth];
-        scatter_framed(&png, &scene, &[(wall, WALL), (truth, TRUTH), (&last.pos, PRED)], 512)?;
+        let title = format!("{}: frame {steps}, t = {:.3} s", sd.name(), steps as f64 * cfg.model.dt as f64);
+        let layers = [(wall, WALL, "walls"), (truth, TRUTH, "ground truth"), (&last.pos[..], PRED, "prediction")];
+        picture(&png, &scene, &layers, 512, &title)?;
         let one = one_step.map(|f| f(sd, steps)).transpose()?;
         out.push(SceneEval { scene: sd.name(), frames: steps, seconds_per_step: sps, mean: c.mean, one_step: one });
     }
@@ -295,14 +297,15 @@ pub fn rollout_scene(
     let file = out.join(format!("{stem}_pred.msgpack.zst"));
     write_frames(&file, &pred)?;
     if vtk {
-        dmcf_data::vtk::write_vtp_series(&pred, out, &stem, None)?;
+        dmcf_data::vtk::write_vtp_series(&pred, out, &stem, None, Some(cfg.model.dt as f64))?;
     }
     if png {
         // Every frame in the same frame (the scene's walls and initial fluid), so they animate.
         let scene = [&sd.scene.boundary[..], &sd.frames[0].pos[..]];
         for (k, f) in pred.iter().enumerate() {
-            let layers = [(&sd.scene.boundary[..], WALL), (&f.pos[..], PRED)];
-            scatter_framed(&out.join(format!("{stem}_{k:05}.png")), &scene, &layers, 512)?;
+            let layers = [(&sd.scene.boundary[..], WALL, "walls"), (&f.pos[..], PRED, "fluid (prediction)")];
+            let title = format!("{stem}: frame {k}, t = {:.3} s", k as f64 * cfg.model.dt as f64);
+            picture(&out.join(format!("{stem}_{k:05}.png")), &scene, &layers, 512, &title)?;
         }
     }
     println!("{}: {done} of {steps} steps, {sps:.4} s per step → {}", sd.name(), file.display());

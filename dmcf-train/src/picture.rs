@@ -59,13 +59,21 @@ impl Frame {
 /// (all layers when that has no finite point); points outside the frame are drawn on its edge in
 /// [`OUTSIDE`]. Written to a temp file and renamed.
 pub fn scatter_framed(path: &Path, frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3])], size: u32) -> Result<()> {
+    let (img, _, _) = render(frame_on, layers, size);
+    save(&img, path)
+}
+
+/// The raw picture of [`scatter_framed`], its frame, and whether a point was outside it.
+fn render(frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3])], size: u32) -> (RgbImage, Frame, bool) {
     let all: Vec<&[P3]> = layers.iter().map(|(p, _)| *p).collect();
     let frame =
         Frame::around(frame_on).or_else(|| Frame::around(&all)).unwrap_or(Frame { centre: [0.5, 0.5], span: 1.0 });
     let mut img = RgbImage::from_pixel(size, size, Rgb([255, 255, 255]));
+    let mut any_outside = false;
     for (pts, colour) in layers {
         for p in pts.iter() {
             let Some(((px, py), outside)) = frame.pixel(p, size) else { continue };
+            any_outside |= outside;
             // Escapees get a larger mark: a few of them must be visible beside a full box.
             let (colour, r) = if outside { (OUTSIDE, 2i32) } else { (*colour, 1) };
             for dx in -r..=r {
@@ -78,9 +86,103 @@ pub fn scatter_framed(path: &Path, frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3]
             }
         }
     }
+    (img, frame, any_outside)
+}
+
+fn save(img: &RgbImage, path: &Path) -> Result<()> {
     let tmp = path.with_extension("png.tmp");
     img.save_with_format(&tmp, image::ImageFormat::Png).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
+}
+
+/// Margins of an annotated picture around its `size`² data area, pixels: left (y axis), top
+/// (title), right (legend), bottom (x axis).
+const MARGIN: [u32; 4] = [84, 40, 190, 56];
+
+/// [`scatter_framed`] with what a reader needs around it: x and y axes in metres with ticks, the
+/// `title` (what, which frame, which time) above, and a legend naming each layer (`label`) and,
+/// when a point left the frame, the red edge marks. Needs a TrueType font (see `plot`): without
+/// one the bare picture is written.
+pub fn picture(
+    path: &Path,
+    frame_on: &[&[P3]],
+    layers: &[(&[P3], [u8; 3], &str)],
+    size: u32,
+    title: &str,
+) -> Result<()> {
+    let bare: Vec<(&[P3], [u8; 3])> = layers.iter().map(|(p, c, _)| (*p, *c)).collect();
+    let (data, frame, outside) = render(frame_on, &bare, size);
+    if !crate::plot::font() {
+        return save(&data, path);
+    }
+    let [left, top, right, bottom] = MARGIN;
+    let (w, h) = (size + left + right, size + top + bottom);
+    let mut canvas = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
+    image::imageops::replace(&mut canvas, &data, left as i64, top as i64);
+    let mut legend: Vec<([u8; 3], String)> = layers.iter().map(|(_, c, l)| (*c, l.to_string())).collect();
+    if outside {
+        legend.push((OUTSIDE, "escaped (on the edge)".into()));
+    }
+    let mut buf = canvas.into_raw();
+    annotate(&mut buf, (w, h), size, frame, title, &legend)
+        .map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
+    let img = RgbImage::from_raw(w, h, buf).context("picture buffer")?;
+    save(&img, path)
+}
+
+/// A tick step of at least a sixth of `span`: 1, 2 or 5 × 10^k.
+fn tick_step(span: f32) -> f32 {
+    let raw = (span / 6.0).max(f32::MIN_POSITIVE);
+    let decade = 10f32.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0].into_iter().map(|m| m * decade).find(|s| *s >= raw * 0.999).unwrap_or(10.0 * decade)
+}
+
+fn annotate(
+    buf: &mut [u8],
+    (w, h): (u32, u32),
+    size: u32,
+    frame: Frame,
+    title: &str,
+    legend: &[([u8; 3], String)],
+) -> Result<(), Box<dyn std::error::Error>> {
+    use plotters::prelude::*;
+    let root = BitMapBackend::with_buffer(buf, (w, h)).into_drawing_area();
+    let [left, top, _, _] = MARGIN.map(|m| m as i32);
+    let s = size as i32;
+    let black = RGBColor(0, 0, 0);
+    let font = ("sans-serif", 14).into_font().color(&black);
+    root.draw(&Rectangle::new([(left - 1, top - 1), (left + s, top + s)], black.stroke_width(1)))?;
+    root.draw(&Text::new(title.to_string(), (left, 12), ("sans-serif", 17).into_font().color(&black)))?;
+    // Ticks every `step` metres along both axes (the frame is square: the same scale on both).
+    let step = tick_step(frame.span);
+    let decimals = (-step.log10().floor()).max(0.0) as usize;
+    let (lo, hi) = (|c: f32| c - frame.span / 2.0, |c: f32| c + frame.span / 2.0);
+    let to_px = |v: f32, c: f32| ((v - lo(c)) / frame.span * size as f32) as i32;
+    let first = |c: f32| (lo(c) / step).ceil() as i64;
+    for k in first(frame.centre[0])..=(hi(frame.centre[0]) / step).floor() as i64 {
+        let v = k as f32 * step;
+        let x = left + to_px(v, frame.centre[0]);
+        root.draw(&PathElement::new(vec![(x, top + s), (x, top + s + 6)], black))?;
+        root.draw(&Text::new(format!("{v:.decimals$}"), (x - 14, top + s + 9), font.clone()))?;
+    }
+    for k in first(frame.centre[1])..=(hi(frame.centre[1]) / step).floor() as i64 {
+        let v = k as f32 * step;
+        let y = top + s - to_px(v, frame.centre[1]);
+        root.draw(&PathElement::new(vec![(left - 6, y), (left, y)], black))?;
+        root.draw(&Text::new(format!("{v:.decimals$}"), (left - 62, y - 7), font.clone()))?;
+    }
+    root.draw(&Text::new("x (m)", (left + s / 2 - 16, top + s + 30), font.clone()))?;
+    root.draw(&Text::new("y (m)", (8, top - 24), font.clone()))?;
+    // The legend, right of the picture.
+    let lx = left + s + 16;
+    for (i, (colour, label)) in legend.iter().enumerate() {
+        let y = top + 8 + 22 * i as i32;
+        let c = RGBColor(colour[0], colour[1], colour[2]);
+        root.draw(&Rectangle::new([(lx, y), (lx + 12, y + 12)], c.filled()))?;
+        root.draw(&Text::new(label.clone(), (lx + 18, y - 1), font.clone()))?;
+    }
+    root.present()?;
     Ok(())
 }
 
@@ -126,10 +228,7 @@ pub fn trajectories(path: &Path, frame_on: &[f32], walls: &[f32], frames: &[Vec<
             }
         }
     }
-    let tmp = path.with_extension("png.tmp");
-    img.save_with_format(&tmp, image::ImageFormat::Png).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
+    save(&img, path)
 }
 
 pub const PRED: [u8; 3] = [30, 90, 220];
@@ -206,6 +305,47 @@ mod tests {
         // The falling particle starts at the top left.
         assert_eq!(img.get_pixel(0, row_of(1.0)).0, PRED);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// An annotated picture has the data area of the bare one inside axes, a title, and a
+    /// legend swatch of every layer's colour (and of the edge marks when a point escaped).
+    #[test]
+    fn pictures_have_axes_a_title_and_a_legend() {
+        if !crate::plot::font() {
+            eprintln!("no TrueType font: the bare picture is written (tested above)");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let dir = std::env::var("DMCF_KEEP_PICTURE").map(std::path::PathBuf::from).unwrap_or(dir.path().to_path_buf());
+        let walls: Vec<P3> = (0..=10).flat_map(|i| [[i as f32 * 0.1, 0.0, 0.0], [0.0, i as f32 * 0.1, 0.0]]).collect();
+        let truth = vec![[0.3, 0.3, 0.0]];
+        let fluid = vec![[0.5, 0.5, 0.0], [100.0, -50.0, 0.0]];
+        let path = dir.join("p.png");
+        let layers =
+            [(&walls[..], WALL, "walls"), (&truth[..], TRUTH, "ground truth"), (&fluid[..], PRED, "prediction")];
+        picture(&path, &[&walls], &layers, 256, "scene: frame 10, t = 0.025 s").unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        let [left, top, right, bottom] = MARGIN;
+        assert_eq!((img.width(), img.height()), (256 + left + right, 256 + top + bottom));
+        // The data area is the bare picture's.
+        assert_eq!(img.get_pixel(left + 128, top + 128).0, PRED);
+        // A tick below the x axis and text in the title row and the margins.
+        let dark = |x0: u32, x1: u32, y0: u32, y1: u32| {
+            let inked = |x: u32, y: u32| img.get_pixel(x, y).0.iter().all(|&c| c < 128);
+            (x0..x1).flat_map(|x| (y0..y1).map(move |y| (x, y))).filter(|&(x, y)| inked(x, y)).count()
+        };
+        assert!(dark(left, left + 256, top + 256 + 1, top + 256 + 7) > 0, "ticks under the x axis");
+        assert!(dark(0, img.width(), 0, top - 4) > 20, "a title");
+        assert!(dark(0, left - 8, top, top + 256) > 20, "y tick labels");
+        // Legend swatches: a 12 px square of each colour right of the picture, red included.
+        let legend_x = left + 256 + 16 + 6;
+        for (i, colour) in [WALL, TRUTH, PRED, OUTSIDE].into_iter().enumerate() {
+            let y = top + 8 + 22 * i as u32 + 6;
+            assert_eq!(img.get_pixel(legend_x, y).0, colour, "legend entry {i}");
+        }
+        for (span, step) in [(1.05, 0.2), (0.3, 0.05), (12.0, 2.0)] {
+            assert!((tick_step(span) - step).abs() < 1e-6 * step, "{span}: {}", tick_step(span));
+        }
     }
 
     #[test]

@@ -19,7 +19,7 @@ const FONTS: [&str; 3] = [
 ];
 
 /// Registers a sans-serif font once per process; whether one was found.
-fn font() -> bool {
+pub(crate) fn font() -> bool {
     static FOUND: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *FOUND.get_or_init(|| {
         let candidates = std::env::var("DMCF_FONT").into_iter().chain(FONTS.iter().map(|s| s.to_string()));

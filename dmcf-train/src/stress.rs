@@ -25,7 +25,7 @@ use serde::Serialize;
 use crate::config::TrainConfig;
 use crate::dataset::{split_files, SceneData};
 use crate::eval::load_network;
-use crate::picture::{scatter_framed, trajectories, PRED, TRUTH, WALL};
+use crate::picture::{trajectories, PRED, TRUTH, WALL};
 
 /// Options of `dmcf stress`.
 #[derive(clap::Args, Debug)]
@@ -589,7 +589,10 @@ fn run_case(
         if !c.pos.is_empty() {
             // Framed on the case's scene, so escaped particles show as red marks on the edge.
             let (wall, start) = (&c.scene.boundary[..], &c.pos[..]);
-            let _ = scatter_framed(png, &[wall, start], &[(wall, WALL), (start, TRUTH), (&last[..], PRED)], 512);
+            let t = rep.frames_done as f64 * base.dt() as f64;
+            let title = format!("{name}: frame {}, t = {t:.3} s", rep.frames_done);
+            let layers = [(wall, WALL, "walls"), (start, TRUTH, "start"), (&last[..], PRED, "last frame")];
+            let _ = crate::picture::picture(png, &[wall, start], &layers, 512, &title);
         }
     }
     rep
