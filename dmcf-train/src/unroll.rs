@@ -195,6 +195,17 @@ mod tests {
     use super::*;
     use dmcf_core::network::{NetworkConfig, Preset};
 
+    fn settings(weights: &[f64], warmup: usize, targets: WarmupTargets, max_density_error: f64) -> UnrollSettings<'_> {
+        UnrollSettings {
+            warmup,
+            max_density_error,
+            density_radius: 0.01,
+            weights,
+            loss: LossTerms { factor: 1.0, neighbor_scale: 0.0, gamma: 0.5 },
+            targets,
+        }
+    }
+
     /// A 1D column at rest on its floor, and ground truth "frames" that are the start moved up
     /// by `k` mm at frame k: which frame each unrolled step was compared with shows in the
     /// targets, and the two rules differ exactly as documented.
@@ -213,14 +224,7 @@ mod tests {
         let truth = move |k: usize| start.iter().map(|p| [p[0], p[1] + 1e-3 * k as f32, p[2]]).collect();
         let weights = [1.0, 1.0];
         let run = |warmup: usize, targets: WarmupTargets, max_density_error: f64| {
-            let s = UnrollSettings {
-                warmup,
-                max_density_error,
-                density_radius: cfg.radii[0],
-                weights: &weights,
-                loss: LossTerms { factor: 1.0, neighbor_scale: 0.0, gamma: 0.5 },
-                targets,
-            };
+            let s = settings(&weights, warmup, targets, max_density_error);
             let u = unroll(&net, &inference, &scene, pos.clone(), vel.clone(), &truth, |_| {}, &s, "column").unwrap();
             (u.warm, u.steps.iter().map(|s| s.target).collect::<Vec<_>>())
         };
@@ -239,14 +243,7 @@ mod tests {
         let dev = Device::ndarray().autodiff();
         let cfg = NetworkConfig::preset(Preset::Column1d);
         let net = Network::init_seeded(&cfg, &dev, 3);
-        let s = UnrollSettings {
-            warmup: 0,
-            max_density_error: 0.1,
-            density_radius: 0.01,
-            weights: &[],
-            loss: LossTerms { factor: 1.0, neighbor_scale: 0.0, gamma: 0.5 },
-            targets: WarmupTargets::After,
-        };
+        let s = settings(&[], 0, WarmupTargets::After, 0.1);
         let e =
             unroll(&net, &net.valid(), &Scene::default(), vec![[0.0; 3]], vec![[0.0; 3]], &|_| vec![], |_| {}, &s, "x")
                 .err()
