@@ -107,7 +107,7 @@ impl GenerateConfig {
         let mut cfg = GenerateConfig { dataset: raw.dataset, family: families.remove(0) };
         cfg.family.validate().map_err(|message| GenerateError::Config { file: path.to_path_buf(), message })?;
         if cfg.dataset.out.is_relative() {
-            cfg.dataset.out = path.parent().unwrap_or(Path::new(".")).join(&cfg.dataset.out);
+            cfg.dataset.out = crate::io::normalize(&path.parent().unwrap_or(Path::new(".")).join(&cfg.dataset.out));
         }
         if cfg.dataset.frames == 0 {
             return Err(GenerateError::Config {

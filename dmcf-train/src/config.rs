@@ -361,26 +361,7 @@ fn cwd_relative(assignment: &str) -> String {
     }
 }
 
-/// `path` with `.` dropped and `dir/..` folded, lexically (for paths that are printed and
-/// compared; a `..` above the start is kept).
-pub fn normalize(path: &Path) -> PathBuf {
-    use std::path::Component;
-    let mut out: Vec<Component> = Vec::new();
-    for c in path.components() {
-        match c {
-            Component::CurDir => {}
-            Component::ParentDir if matches!(out.last(), Some(Component::Normal(_))) => {
-                out.pop();
-            }
-            other => out.push(other),
-        }
-    }
-    if out.is_empty() {
-        PathBuf::from(".")
-    } else {
-        out.iter().collect()
-    }
-}
+pub use dmcf_data::io::normalize;
 
 /// Joins config-relative paths onto the config's directory, normalised.
 struct Resolver<'a>(&'a Path);
