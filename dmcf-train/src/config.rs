@@ -130,9 +130,9 @@ pub struct TrainSection {
     /// … switching at these steps.
     #[serde(default = "d_warmup_bounds")]
     pub warmup_bounds: Vec<usize>,
-    /// Which ground-truth frames the warm-up and the unrolled steps are compared with:
-    /// `after` (the frames the state has reached) or `dmcf` (the original code's, one frame
-    /// behind after a full warm-up; see `unroll::WarmupTargets`).
+    /// Which ground-truth frames the warm-up and the unrolled steps are compared with: `dmcf`
+    /// (the default: the original code's, one frame behind after a full warm-up) or `after`
+    /// (the frames the state has reached); see `unroll::WarmupTargets`.
     #[serde(default)]
     pub warmup_targets: crate::unroll::WarmupTargets,
     /// Warm-up stops early when the max-density error exceeds this and is rising.

@@ -19,16 +19,19 @@ type P3 = [f32; 3];
 /// with (`[train] warmup_targets`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+///
+/// The default is the original's: an A/B of the two on the 1D column (two seeds each,
+/// docs/parity.md) did not show the other rule better.
 pub enum WarmupTargets {
     /// The frames the model's state has reached: after w warm-up steps, unrolled step t
     /// (0-based) is compared with frame `start + w + t + 1`, and warm-up step p's prediction
     /// with frame `start + p + 1`.
-    #[default]
     After,
     /// The original DMCF code (`pipelines/simulator.py` `train`): warm-up step p's prediction
     /// is tested against frame `start + p`; a warm-up that stops early at p keeps the state
     /// before that step and returns p, but one that runs its W steps returns W − 1, so each
     /// unrolled step is then compared with the frame one step before its own.
+    #[default]
     Dmcf,
 }
 
