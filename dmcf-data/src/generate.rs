@@ -115,6 +115,13 @@ impl GenerateConfig {
                 message: "dataset.frames must be at least 1".into(),
             });
         }
+        let s = &cfg.dataset.splits;
+        if s.train + s.valid + s.test == 0 {
+            return Err(GenerateError::Config {
+                file: path.to_path_buf(),
+                message: "dataset.splits: every split is empty (a dataset of no scenes)".into(),
+            });
+        }
         Ok(cfg)
     }
 }
@@ -300,6 +307,10 @@ mod tests {
         assert_eq!(generate(&config(d.path(), 4), false).unwrap(), 0, "the same config skips what exists");
         let manifest = std::fs::read_to_string(d.path().join("ds/manifest.json")).unwrap();
         let e = generate(&config(d.path(), 6), false).unwrap_err().to_string();
+        let empty = d.path().join("empty.toml");
+        std::fs::write(&empty, "[dataset]\nout = 'e'\nframes = 3\nsplits = { train = 0 }\n[column1d]\n").unwrap();
+        let err = GenerateConfig::from_file(&empty).unwrap_err().to_string();
+        assert!(err.contains("dataset.splits") && err.contains("empty.toml"), "{err}");
         assert!(e.contains("dataset.frames: 4 there, 6 now") && e.contains("another config"), "{e}");
         assert_eq!(std::fs::read_to_string(d.path().join("ds/manifest.json")).unwrap(), manifest, "unchanged");
         // Moved elsewhere, the same config is the same dataset.

@@ -44,7 +44,7 @@ pub struct BenchArgs {
     pub skips: bool,
     /// Also time each hierarchical network with its coarse levels dropped from the first one
     /// with fewer than N points on (`model.min_level_points`; an approximation), per N.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = crate::arg_values::at_least_one)]
     pub drop_levels: Vec<usize>,
     /// Time every network row this many times and keep the fastest (run-to-run noise).
     #[arg(long, default_value_t = 1, value_parser = crate::arg_values::at_least_one)]

@@ -44,8 +44,9 @@ pub struct CompareArgs {
     /// Bins of the velocity histograms (at least 1).
     #[arg(long, default_value_t = 64, value_parser = at_least_one, allow_hyphen_values = true)]
     pub bins: usize,
-    /// Skip the exact EMD for frames with more particles than this.
-    #[arg(long, default_value_t = 20_000)]
+    /// Skip the exact EMD for frames with more particles than this (at least 1; `--metrics`
+    /// leaves the EMD out altogether).
+    #[arg(long, default_value_t = 20_000, value_parser = at_least_one)]
     pub emd_max_particles: usize,
     /// Compute only these metrics (comma-separated: distance, emd, velocity, density, com,
     /// momentum; default all).
