@@ -101,7 +101,10 @@ pub enum Command {
 /// Parses the arguments and runs the subcommand.
 pub fn main() -> Result<()> {
     let cli = Cli::parse();
-    crate::interrupt::install();
+    // The commands that stop cleanly on Ctrl-C (the others are ended by it as usual).
+    if matches!(cli.command, Command::Train(_) | Command::Rollout(_)) {
+        crate::interrupt::install();
+    }
     match cli.command {
         Command::Demo(args) => crate::demo::run(&args),
         Command::Generate(args) => crate::data_cmds::generate(&args),

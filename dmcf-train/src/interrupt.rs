@@ -6,7 +6,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 static REQUESTED: AtomicBool = AtomicBool::new(false);
 
-/// Installs the handler (once per process; later calls do nothing).
+/// Installs the handler (once per process; later calls do nothing). Only commands that check
+/// [`requested`] install it: for any other, Ctrl-C ends the process at once as usual.
 pub fn install() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
