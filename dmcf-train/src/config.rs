@@ -124,6 +124,10 @@ pub struct TrainSection {
     /// Steps over which a newly added frame is blended into the loss.
     #[serde(default = "d_blend")]
     pub window_blend: usize,
+    /// How frames added at a window change are blended in: `uniform` (each ramps from
+    /// 1/blend to 1) or `dmcf` (the original's: the later ones follow the earlier).
+    #[serde(default)]
+    pub window_blend_rule: crate::schedule::BlendRule,
     /// Maximum warm-up W (frames without gradients) …
     #[serde(default = "d_warmup_max")]
     pub warmup_max: Vec<usize>,

@@ -14,8 +14,20 @@ pub fn learning_rate(t: &TrainSection, step: usize) -> f64 {
     t.lr * 0.5f64.powi(stage(&t.lr_halve_at, step) as i32)
 }
 
+/// How frames added at a window change are blended in (`[train] window_blend_rule`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BlendRule {
+    /// Every added frame ramps from 1/blend to 1 over `window_blend` steps.
+    #[default]
+    Uniform,
+    /// The original DMCF code (`pipelines/simulator.py`): with `a = (since + 1)/blend`, the
+    /// k-th added frame of `diff` weighs `clamp(a − k/diff, 0, 1)`, so the later ones follow.
+    Dmcf,
+}
+
 /// The rollout length T at `step` and the loss weight of each of its frames: frames added at
-/// the last window change ramp from 1/blend to 1 over `window_blend` steps.
+/// the last window change are blended in over `window_blend` steps by `window_blend_rule`.
 pub fn window(t: &TrainSection, step: usize) -> (usize, Vec<f64>) {
     let i = stage(&t.window_bounds, step);
     let len = t.windows[i];
@@ -24,8 +36,12 @@ pub fn window(t: &TrainSection, step: usize) -> (usize, Vec<f64>) {
         let since = step - t.window_bounds[i - 1];
         if since < t.window_blend {
             let ramp = (since + 1) as f64 / t.window_blend as f64;
-            for x in w.iter_mut().skip(t.windows[i - 1]) {
-                *x = ramp;
+            let added = len.saturating_sub(t.windows[i - 1]);
+            for (k, x) in w.iter_mut().skip(t.windows[i - 1]).enumerate() {
+                *x = match t.window_blend_rule {
+                    BlendRule::Uniform => ramp,
+                    BlendRule::Dmcf => (ramp - k as f64 / added as f64).clamp(0.0, 1.0),
+                };
             }
         }
     }
@@ -64,6 +80,19 @@ mod tests {
         assert!((w[3] - 1.0 / 200.0).abs() < 1e-12 && w[3] == w[4]);
         assert_eq!(window(&t, 15_199).1[4], 1.0);
         assert_eq!(window(&t, 16_000).1, vec![1.0; 5]);
+    }
+
+    /// The original's blend: the k-th of the 2 added frames lags by half the blend.
+    #[test]
+    fn the_original_blend_staggers_the_added_frames() {
+        let t: TrainSection = toml::from_str("window_blend_rule = 'dmcf'").unwrap();
+        let (len, w) = window(&t, 15_000);
+        assert_eq!(len, 5);
+        assert_eq!(&w[..3], &[1.0; 3]);
+        assert!((w[3] - 1.0 / 200.0).abs() < 1e-12 && w[4] == 0.0, "{w:?}");
+        let w = window(&t, 15_149).1;
+        assert!((w[3] - 0.75).abs() < 1e-12 && (w[4] - 0.25).abs() < 1e-12, "{w:?}");
+        assert_eq!(window(&t, 15_200).1, vec![1.0; 5]);
     }
 
     #[test]
