@@ -180,7 +180,8 @@ fn training_step_equals_the_original(config: &str, case: &str) {
             assert!(unexplained.is_empty(), "{what}: n_i of particles {unexplained:?} differ away from the radius");
 
             let pred_ref = frame(&fx, &key("pred_pos"), t);
-            let dp = max_abs_diff(&step.pos, &pred_ref);
+            let pos = step.pos();
+            let dp = max_abs_diff(&pos, &pred_ref);
             assert!(dp <= pos_tol, "{what}: predicted positions differ by {dp} m (tol {pos_tol:.1e})");
 
             // The loss, with the original's n_i: it may differ by what the positions do,
@@ -198,7 +199,7 @@ fn training_step_equals_the_original(config: &str, case: &str) {
             let want = want_terms[b * time_w.len() + t] as f64;
             let weight = |c: u32| (-lt.neighbor_scale * c as f64).exp();
             let lipschitz =
-                lt.factor / n as f64 * (0..n).map(|i| weight(n_ref[i]) * dist(step.pos[i], pred_ref[i])).sum::<f64>();
+                lt.factor / n as f64 * (0..n).map(|i| weight(n_ref[i]) * dist(pos[i], pred_ref[i])).sum::<f64>();
             let tol = lipschitz + loss_floor * want;
             println!(
                 "{what}: |Δpos| {dp:.2e} m (tol {pos_tol:.1e}); n_i flips {} ({} particles near the radius); \
@@ -206,7 +207,7 @@ fn training_step_equals_the_original(config: &str, case: &str) {
                 flipped.len(),
                 near.len(),
                 (value - want).abs(),
-                step.loss
+                step.loss()
             );
             assert!((value - want).abs() <= tol, "{what}: loss {value} vs the original's {want}");
             let l = l.mul_scalar(time_w[t]);

@@ -62,7 +62,8 @@ pub struct UnrollSettings<'a> {
     pub targets: WarmupTargets,
 }
 
-/// One unrolled step, on the host.
+/// One unrolled step. Its tensors keep the autodiff graph; the host copies are taken only when
+/// asked for (the trainer never does), so the hot path reads nothing back per step.
 #[derive(Debug, Clone)]
 pub struct UnrolledStep {
     /// Offset of the ground-truth frame it was compared with, from the start frame.
@@ -70,17 +71,25 @@ pub struct UnrolledStep {
     /// `[N, 3]` predicted positions, metres, with the autodiff graph back to the parameters
     /// (the loss of another weighting can be taken on it).
     pub pred: Tensor<2>,
-    /// `[N, 3]` predicted positions, metres.
-    pub pos: Vec<P3>,
-    /// `[N, 3]` predicted velocities, m/s.
-    pub vel: Vec<P3>,
+    /// `[1]`: the frame's loss before its weight.
+    pub frame_loss: Tensor<1>,
     /// The loss weights' neighbour counts `c_i` (fluid neighbours within r0 at x*, self
     /// included).
     pub fluid_neighbors: Vec<u32>,
     /// Points per hierarchy level.
     pub level_counts: Vec<usize>,
+}
+
+impl UnrolledStep {
+    /// `[N, 3]` predicted positions on the host, metres.
+    pub fn pos(&self) -> Vec<P3> {
+        host_points(self.pred.clone().detach())
+    }
+
     /// The frame's loss before its weight.
-    pub loss: f64,
+    pub fn loss(&self) -> f64 {
+        dmcf_core::device::host_f32(self.frame_loss.clone().detach())[0] as f64
+    }
 }
 
 /// A sample's loss with what led to it.
@@ -164,15 +173,12 @@ pub fn unroll(
             s.loss.neighbor_scale,
             s.loss.gamma,
         );
-        let value = dmcf_core::device::host_f32(l.clone().detach())[0] as f64;
         steps.push(UnrolledStep {
             target,
             pred: st.pos.clone(),
-            pos: host_points(st.pos.clone().detach()),
-            vel: host_points(st.vel.clone().detach()),
+            frame_loss: l.clone(),
             fluid_neighbors: st.output.fluid_neighbors.clone(),
             level_counts: st.output.level_counts.clone(),
-            loss: value,
         });
         let l = l.mul_scalar(w);
         total = Some(match total {
@@ -186,8 +192,8 @@ pub fn unroll(
     let loss = total.expect("T ≥ 1").div_scalar(wsum);
     let value = dmcf_core::device::host_f32(loss.clone().detach())[0];
     if !value.is_finite() {
-        let last = &steps.last().expect("T ≥ 1").pos;
-        let particle = first_non_finite(last).map(|i| format!("particle {i}")).unwrap_or("no particle".into());
+        let last = steps.last().expect("T ≥ 1").pos();
+        let particle = first_non_finite(&last).map(|i| format!("particle {i}")).unwrap_or("no particle".into());
         anyhow::bail!("non-finite loss on {label} ({particle} non-finite)");
     }
     Ok(Unrolled { loss, warm, steps })
