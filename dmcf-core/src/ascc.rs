@@ -1,5 +1,5 @@
 //! Antisymmetric continuous convolution (ASCC), the momentum-conserving output layer
-//! (method.md §4).
+//! (docs/method.md §4).
 //!
 //! `out_i = Σ_{j ∈ N(i), j ≠ i} a(|d_ij|) · (f_i + f_j)ᵀ G(d_ij)` with `G(−d) = −G(d)`, so the
 //! contribution of the pair (i, j) to `out_i` is exactly the negative of its contribution to

@@ -1,4 +1,4 @@
-//! Continuous convolution (CConv), equal to Open3D's `ContinuousConv` (method.md §3).
+//! Continuous convolution (CConv), equal to Open3D's `ContinuousConv` (docs/method.md §3).
 //!
 //! `out(x_i) = Σ_{j ∈ N(i)} w(|d_ij|²/R²) · Σ_corners t_c · W[c]ᵀ f_j (+ bias)`, with
 //! `d_ij = p_j − x_i`, optionally divided by `Σ_j w(…)` (`normalize`).

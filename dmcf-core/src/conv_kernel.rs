@@ -6,7 +6,7 @@
 //! For a stencil with N queries, M sources, K kernel cells and a kernel `W` `[K·Cin, Cout]`
 //! (row `k·Cin + c`), with taps `(i, j, k, w)` of the stencil's edges:
 //! - plain CConv: `out_i = Σ_taps w · W[k]ᵀ f_j`;
-//! - ASCC (one point set): `out_i = Σ_taps w · W[k]ᵀ (f_i + f_j)` (method.md §4: the pair term
+//! - ASCC (one point set): `out_i = Σ_taps w · W[k]ᵀ (f_i + f_j)` (docs/method.md §4: the pair term
 //!   `(f_i + f_j)ᵀ G(d_ij)` with an antisymmetric `G`).
 //!
 //! Two layouts do the same GEMM flops ([`layout`]):

@@ -1,5 +1,5 @@
 //! The continuous filter's geometry: coordinate mapping, filter coordinates, interpolation and
-//! window (method.md §3). Small pure functions on one relative position at a time, written to
+//! window (docs/method.md §3). Small pure functions on one relative position at a time, written to
 //! follow Open3D's `ContinuousConv` arithmetic operation for operation, so that our float32
 //! results round like theirs.
 //!

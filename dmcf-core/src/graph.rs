@@ -1,5 +1,5 @@
 //! The neighbour lists and stencils of one network step, built once per (point set, point set,
-//! radius) and (list, filter) and shared by every layer that uses them (method.md §2).
+//! radius) and (list, filter) and shared by every layer that uses them (docs/method.md §2).
 
 use std::collections::HashMap;
 use std::sync::Arc;

@@ -1,4 +1,4 @@
-//! The time step around the network (method.md §1): an explicit predictor with the external
+//! The time step around the network (docs/method.md §1): an explicit predictor with the external
 //! force only, the learned position correction, and the velocity from the position change.
 //!
 //! Tensors `[N, 3]`: positions metres, velocities m/s; `dt` seconds; gravity m/s².
@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Integrator {
-    /// `v* = v + dt·g`, `x* = x + dt·v*` (DMCF; method.md §1).
+    /// `v* = v + dt·g`, `x* = x + dt·v*` (DMCF; docs/method.md §1).
     #[default]
     Euler,
     /// `v* = v + dt·g`, `x* = x + (dt·(v* + v))/2` (DeepLagrangianFluids).

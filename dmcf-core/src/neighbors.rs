@@ -1,4 +1,4 @@
-//! Fixed-radius neighbour search (method.md §2).
+//! Fixed-radius neighbour search (docs/method.md §2).
 //!
 //! Positions are `[N, 3]` rows (`[f32; 3]`, metres). A 1D or 2D problem leaves the unused
 //! coordinates at exactly 0: the layers' kernels have size 1 along the unused axes, and the

@@ -1,4 +1,4 @@
-//! Stepping a scene with a network (method.md §1): predictor, learned correction, velocity
+//! Stepping a scene with a network (docs/method.md §1): predictor, learned correction, velocity
 //! update, for K frames, with a fresh [`StepGraph`] per step (neighbour lists shared by the
 //! layers of that step).
 

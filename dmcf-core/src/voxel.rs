@@ -1,4 +1,4 @@
-//! Voxel resampling of a point set: the coarse levels of the hierarchy (method.md §5).
+//! Voxel resampling of a point set: the coarse levels of the hierarchy (docs/method.md §5).
 //!
 //! O(N) replacement of farthest-point sampling, as DMCF's `grid_pos`: relative to the centroid c
 //! (`centralize`), each point p gives two cells, `floor((p − c)/v − h)` and `floor((p − c)/v + h)`

@@ -1,4 +1,4 @@
-//! Exact earth mover's distance between equal-size point sets (method.md §7): the optimal
+//! Exact earth mover's distance between equal-size point sets (docs/method.md §7): the optimal
 //! bijection φ minimising `Σ_i |x_i − y_φ(i)|²`, solved as a linear assignment problem with
 //! the Jonker–Volgenant algorithm (column reduction, reduction transfer, augmenting row
 //! reduction, then shortest augmenting paths). Costs are evaluated on the fly in f64 from the

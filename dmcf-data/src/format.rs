@@ -1,4 +1,4 @@
-//! The original datasets' file format (method.md §8): `*.msgpack.zst`, zstd over one msgpack
+//! The original datasets' file format (docs/method.md §8): `*.msgpack.zst`, zstd over one msgpack
 //! array of frame maps, numpy arrays in msgpack-numpy encoding.
 //!
 //! A frame map has msgpack-str keys `pos` f32[N,3], `vel` f32[N,3], `m` f32[N],

@@ -1,4 +1,4 @@
-//! Evaluation metrics of a predicted rollout against ground truth (method.md §7). Each takes
+//! Evaluation metrics of a predicted rollout against ground truth (docs/method.md §7). Each takes
 //! the frames of both as point sets `[N, 3]` (metres, m/s) with particle i of the prediction
 //! corresponding to particle i of the truth, unless stated otherwise.
 

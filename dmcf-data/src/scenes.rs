@@ -1,4 +1,4 @@
-//! Scene families (method.md §8): each a seeded, deterministic function from (parameters,
+//! Scene families (docs/method.md §8): each a seeded, deterministic function from (parameters,
 //! scene index) to an initial state — fluid particles, velocities, boundary particles with
 //! normals — plus the solver settings it runs with.
 

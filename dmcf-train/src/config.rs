@@ -99,7 +99,7 @@ fn d_vframes() -> usize {
     50
 }
 
-/// `[train]`: method.md §6 (defaults: the 1D column's settings).
+/// `[train]`: docs/method.md §6 (defaults: the 1D column's settings).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainSection {

@@ -1,6 +1,6 @@
 //! # dmcf-train
 //!
-//! The trainer (unrolled-rollout loss, warm-up schedule, checkpoints; method.md §6) and the
+//! The trainer (unrolled-rollout loss, warm-up schedule, checkpoints; docs/method.md §6) and the
 //! `dmcf` command-line tool: `demo`, `generate`, `inspect`, `compare`, `vtk`, `train`, `eval`,
 //! `rollout`, `stress`, `linearise`, `bench`, `average`.
 

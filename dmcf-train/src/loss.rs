@@ -1,4 +1,4 @@
-//! The loss of method.md §6: per frame
+//! The loss of docs/method.md §6: per frame
 //! `L = fac · mean_i exp(−s·c_i) · (|x_i − y_i|² + 1e-9)^γ`, with `c_i` the fluid neighbours of
 //! i within r0 at x* (self included): particles in the bulk weigh less than those at the
 //! surface, where errors are visible.

@@ -79,7 +79,7 @@ pub fn check_scene(model: &NetworkConfig, sd: &SceneData) -> Result<Vec<String>,
         warnings.push(format!("{name}: the scene has no walls"));
     }
     if let Some(s) = median_spacing(&f0.pos) {
-        // The presets' particles sit half their finest radius apart (method.md §5).
+        // The presets' particles sit half their finest radius apart (docs/method.md §5).
         let expected = r0 / 2.0;
         if !(0.5 * expected..=2.0 * expected).contains(&s) {
             warnings.push(format!(

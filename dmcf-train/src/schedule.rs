@@ -1,4 +1,4 @@
-//! The training schedules of method.md §6 as pure functions of the optimiser step: learning
+//! The training schedules of docs/method.md §6 as pure functions of the optimiser step: learning
 //! rate, rollout length T with the blending of a newly added frame, and maximum warm-up (the
 //! frames each unrolled step is compared with: `unroll`).
 

@@ -1,4 +1,4 @@
-//! The trainer (method.md §6): batches of scenes, a warm-up of W steps with the current model
+//! The trainer (docs/method.md §6): batches of scenes, a warm-up of W steps with the current model
 //! and no gradients (stopped early when the max-density error is above the bound and rising),
 //! then T frames unrolled with gradients through the whole rollout against the ground truth
 //! *after* the warm-up, Adam with the piecewise learning rate, checkpoints, validation, and a

@@ -1,4 +1,4 @@
-//! The loss of one training sample (method.md §6): a warm-up of at most W steps with the
+//! The loss of one training sample (docs/method.md §6): a warm-up of at most W steps with the
 //! current model and no gradients, stopped early when the max-density error is above its
 //! bound and rising; then T steps unrolled with gradients, each compared with its
 //! ground-truth frame. The trainer calls [`unroll`] for every batch element, and the tests

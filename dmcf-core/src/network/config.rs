@@ -1,5 +1,5 @@
 //! [`NetworkConfig`]: every setting of the networks, with the reference configurations of
-//! method.md §5 as presets (TOML files in `presets/`, compiled in).
+//! docs/method.md §5 as presets (TOML files in `presets/`, compiled in).
 //!
 //! A user's `[model]` table names a `preset` and overrides any of its keys; the merged table
 //! is deserialized with unknown keys rejected, so a misspelt key is an error naming it.
@@ -33,7 +33,7 @@ pub enum BoundaryFeatures {
     Normals,
 }
 
-/// The reference configurations (method.md §5).
+/// The reference configurations (docs/method.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {

@@ -1,4 +1,4 @@
-//! The hierarchical network of DMCF (method.md §5; `models/hrnet.py`, `models/sym_net.py`):
+//! The hierarchical network of DMCF (docs/method.md §5; `models/hrnet.py`, `models/sym_net.py`):
 //! the `ascc` variant (antisymmetric output layer) and `nosym` (plain CConv output layer).
 //!
 //! Level 0 is every point (fluid, then kept boundary particles); coarse levels are voxel

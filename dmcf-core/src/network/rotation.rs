@@ -1,4 +1,4 @@
-//! Rotation normalisation for scenes with varying gravity (method.md §5): inputs are rotated so
+//! Rotation normalisation for scenes with varying gravity (docs/method.md §5): inputs are rotated so
 //! that gravity points to −y (Rodrigues' formula, as DMCF's `align_vector`), outputs back.
 
 use burn::prelude::*;
