@@ -1,13 +1,17 @@
-//! Every shipped config parses, and every `-quick` data config generates its dataset.
+//! Every shipped config parses (the canonical ones in `configs/` and every experiment's in
+//! `experiments/<name>/`), and every `-quick` data config generates its dataset.
 
 use std::path::Path;
 
 use dmcf_data::generate::{generate, GenerateConfig};
 use dmcf_train::config::TrainSection;
 
-/// The `*.toml` files of `configs/<sub>` (sorted).
-fn toml_files(sub: &str) -> Vec<std::path::PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(sub);
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The `*.toml` files of `dir` (sorted).
+fn toml_files(dir: &Path) -> Vec<std::path::PathBuf> {
     let mut v: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -39,11 +43,35 @@ fn quick_data_configs_generate() {
 }
 
 fn data_configs() -> Vec<std::path::PathBuf> {
-    toml_files("data")
+    toml_files(&root().join("configs/data"))
 }
 
+/// The canonical training configs of `configs/`.
+fn canonical_configs() -> Vec<std::path::PathBuf> {
+    toml_files(&root().join("configs"))
+}
+
+/// Every training config: `configs/` and each `experiments/<name>/`.
 fn train_configs() -> Vec<std::path::PathBuf> {
-    toml_files("")
+    let mut v = canonical_configs();
+    let mut dirs: Vec<_> = std::fs::read_dir(root().join("experiments"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    for d in dirs {
+        v.extend(toml_files(&d));
+    }
+    v
+}
+
+/// `configs/` holds what users run: the quick start, each paper family with its baselines and
+/// `-small` variants, the published models and the released models' configs.
+#[test]
+fn configs_holds_at_most_twenty_canonical_configs() {
+    let n = canonical_configs().len();
+    assert!((15..=20).contains(&n), "{n} configs in configs/: research runs belong in experiments/<name>/");
 }
 
 /// Every training config parses (unknown keys would be errors), its model validates, the
@@ -51,7 +79,7 @@ fn train_configs() -> Vec<std::path::PathBuf> {
 #[test]
 fn train_configs_parse_and_name_existing_generators() {
     let files = train_configs();
-    assert!(files.len() >= 15, "{files:?}");
+    assert!(files.len() >= 60, "{files:?}");
     for f in &files {
         let cfg = dmcf_train::config::TrainConfig::from_file(f, &[]).unwrap_or_else(|e| panic!("{e}"));
         cfg.model.validate().unwrap_or_else(|e| panic!("{}: {e}", f.display()));
@@ -150,7 +178,10 @@ fn step_count_variants_stretch_the_same_schedule() {
 #[test]
 fn step_family_names() {
     let fam = |s: &str| step_family(Path::new(s));
-    assert_eq!(fam("configs/liquid3d-2levels-18k-widegrav.toml").as_deref(), Some("liquid3d-2levels-#k-widegrav"));
+    assert_eq!(
+        fam("experiments/liquid3d-two-level/liquid3d-2levels-18k-widegrav.toml").as_deref(),
+        Some("liquid3d-2levels-#k-widegrav")
+    );
     assert_eq!(fam("obstacles2d-2levels-5k.toml").as_deref(), Some("obstacles2d-2levels-#k"));
     assert_eq!(fam("liquid3d-small.toml"), None);
     assert_eq!(fam("obstacles2d-k-x.toml"), None);

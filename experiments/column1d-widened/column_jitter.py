@@ -3,11 +3,11 @@
 
     python3 -m venv /var/tmp/v && /var/tmp/v/bin/pip install zstandard msgpack numpy
     # the 40-particle test column at rest, with gravity 30 m/s² instead of its own 10:
-    /var/tmp/v/bin/python scripts/column_jitter.py scene data/column1d-eval/test/sim_0002_00.msgpack.zst \\
+    /var/tmp/v/bin/python experiments/column1d-widened/column_jitter.py scene data/column1d-eval/test/sim_0002_00.msgpack.zst \\
         /tmp/col40-g30.msgpack.zst --gravity 30
-    cd configs && dmcf rollout column1d-20k-widegrav-outr4.toml --scene /tmp/col40-g30.msgpack.zst \\
+    cd configs && dmcf rollout ../experiments/column1d-widened/column1d-20k-widegrav-outr4.toml --scene /tmp/col40-g30.msgpack.zst \\
         --steps 200 --out /tmp/roll-g30
-    /var/tmp/v/bin/python ../scripts/column_jitter.py report /tmp/roll-g30/col40-g30_pred.msgpack.zst
+    /var/tmp/v/bin/python ../experiments/column1d-widened/column_jitter.py report /tmp/roll-g30/col40-g30_pred.msgpack.zst
 
 `report` sorts the particles by their initial height and looks at the gaps between neighbours
 from frame `--from` on: the column's height (a column that compresses gets shorter), the mean
@@ -24,7 +24,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'scripts'))
 from dataset_file import array, frames, put, save  # noqa: E402
 
 

@@ -2,9 +2,9 @@
 """How a column network's error grows with the load on its floor, over the columns of one split.
 
     python3 -m venv /var/tmp/v && /var/tmp/v/bin/pip install zstandard msgpack numpy
-    cd configs && dmcf eval column1d-20k-widegrav.toml --set eval.dataset=../data/column1d-widegrav \\
+    cd configs && dmcf eval ../experiments/column1d-widened/column1d-20k-widegrav.toml --set eval.dataset=../data/column1d-widegrav \\
         --set eval.split=valid --set eval.frames=99 --json /tmp/valid.json
-    /var/tmp/v/bin/python ../scripts/column_load.py /tmp/valid.json ../data/column1d-widegrav/valid
+    /var/tmp/v/bin/python ../experiments/column1d-widened/column_load.py /tmp/valid.json ../data/column1d-widegrav/valid
 
 Each column's load is N·|g| (particles times gravity, m/s²): an antisymmetric output layer must
 pass N g dt² per step through the pairs next to the floor (README, *Stress results*). The report
@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'scripts'))
 from dataset_file import array, frames  # noqa: E402
 
 

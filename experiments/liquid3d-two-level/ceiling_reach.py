@@ -2,7 +2,7 @@
 """How close the fluid of a dataset's scenes comes to the box's ceiling.
 
     python3 -m venv /var/tmp/v && /var/tmp/v/bin/pip install zstandard msgpack numpy
-    /var/tmp/v/bin/python scripts/ceiling_reach.py 'data/liquid3d-small-widegrav/train/*.zst'
+    /var/tmp/v/bin/python experiments/liquid3d-two-level/ceiling_reach.py 'data/liquid3d-small-widegrav/train/*.zst'
 
 Per glob: the ceiling's first layer (the lowest boundary particles whose normals point down),
 the per-scene maximum fluid height (min / median / max over scenes), how many scenes come

@@ -2,7 +2,7 @@
 """How often the fluid of a dataset's scenes runs into each kind of wall, seen from gravity.
 
     python3 -m venv /var/tmp/v && /var/tmp/v/bin/pip install zstandard msgpack numpy scipy
-    /var/tmp/v/bin/python scripts/wall_impacts.py 'data/liquid3d-small-widegrav/train/*.zst'
+    /var/tmp/v/bin/python experiments/liquid3d-two-level/wall_impacts.py 'data/liquid3d-small-widegrav/train/*.zst'
 
 The 3D network normalises rotation (`[model] rotation_normalisation`): every scene is turned so
 that its gravity points to -y, and the identity is used without gravity. In that frame a wall is a

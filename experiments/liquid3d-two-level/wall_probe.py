@@ -2,8 +2,8 @@
 """Throw one particle at each wall of a 3D scene's box without gravity and see where it stops.
 
     python3 -m venv /var/tmp/v && /var/tmp/v/bin/pip install zstandard msgpack numpy
-    cd configs && /var/tmp/v/bin/python ../scripts/wall_probe.py liquid3d-2levels-ft-ceiling.toml \\
-        --checkpoint ../models/liquid3d-2levels-ft-fast-lowgrav/step800.ckpt \\
+    cd configs && /var/tmp/v/bin/python ../experiments/liquid3d-two-level/wall_probe.py ../experiments/liquid3d-two-level/liquid3d-2levels-ft-ceiling.toml \\
+        --checkpoint ../experiments/liquid3d-two-level/checkpoints/liquid3d-2levels-ft-fast-lowgrav/step800.ckpt \\
         --scene ../data/liquid3d-small-eval/test/sim_0001_00.msgpack.zst
 
 The box (boundary particles and normals) comes from frame 0 of `--scene`. For each wall (the

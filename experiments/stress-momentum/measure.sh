@@ -6,14 +6,15 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$here/../.."
 dmcf="${DMCF:-$root/target/release/dmcf}"
-run() { # name config checkpoint-under-models/ (or "" for the config's [weights]) [scene]
+run() { # name config checkpoint (both from the repository root; "" for the config's [weights]) [scene]
   local extra=()
-  [ -n "$3" ] && extra+=(--checkpoint "$root/models/$3")
+  [ -n "$3" ] && extra+=(--checkpoint "$root/$3")
   [ -n "${4:-}" ] && extra+=(--scene "$4")
-  "$dmcf" stress "$root/configs/$2" "${extra[@]}" --cases free-fall,weightless \
+  "$dmcf" stress "$root/$2" "${extra[@]}" --cases free-fall,weightless \
     --json "$here/$1.json" --out "$here/$1" || true
 }
-run column1d-ascc column1d-20k-widegrav.toml column1d-20k-widegrav/best.ckpt
-run column1d-nosym column1d-10k-widegrav-nosym.toml column1d-10k-widegrav-nosym/best.ckpt
-run liquid3d-2levels-ascc liquid3d-2levels-18k-widegrav.toml liquid3d-2levels-18k-widegrav/best.ckpt
-run dmcf-liquid3d-published dmcf-liquid3d-pretrained.toml "" "$root/data/liquid3d-small-eval/test/sim_0001_00.msgpack.zst"
+C=experiments/column1d-widened; L=experiments/liquid3d-two-level
+run column1d-ascc $C/column1d-20k-widegrav.toml $C/checkpoints/column1d-20k-widegrav/best.ckpt
+run column1d-nosym experiments/column1d-widened/column1d-10k-widegrav-nosym.toml $C/checkpoints/column1d-10k-widegrav-nosym/best.ckpt
+run liquid3d-2levels-ascc $L/liquid3d-2levels-18k-widegrav.toml $L/checkpoints/liquid3d-2levels-18k-widegrav/best.ckpt
+run dmcf-liquid3d-published configs/dmcf-liquid3d-pretrained.toml "" "$root/data/liquid3d-small-eval/test/sim_0001_00.msgpack.zst"

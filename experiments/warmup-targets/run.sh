@@ -2,7 +2,7 @@
 # Issue 47, part 1: which frames should the unrolled steps after a warm-up be compared with?
 # `after` (ours: the frames the state has reached) or `dmcf` (the original's: one frame behind
 # after a full warm-up, and the warm-up's density test one frame behind too). The same 1D
-# training (configs/column1d-10k-widegrav-outr4.toml: 10k steps, warm-up up to 5/10/20 frames
+# training (experiments/column1d-widened/column1d-10k-widegrav-outr4.toml: 10k steps, warm-up up to 5/10/20 frames
 # from step 2000/4000/6000) is run under each rule with training seeds 0 and 1, each evaluated
 # by `dmcf train` on the column test scenes. Runs go to experiments/warmup-targets/runs/
 # (not committed); results.md holds the figures.

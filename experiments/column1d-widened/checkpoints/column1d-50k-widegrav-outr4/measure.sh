@@ -4,9 +4,9 @@
 # binary, OUT = where the reports go, PYTHON = a Python with zstandard, msgpack and numpy).
 # Training, two or three runs at a time on 2 cores (38-115 min each):
 #   dmcf train column1d-50k-widegrav-outr4.toml            (the paper's 50k steps)
-#   dmcf train column1d-20k-widegrav-more-outr4.toml       (3x the training scenes)
-#   dmcf train column1d-20k-widegrav-outr4-warm40.toml     (warm-up up to 40 steps)
-#   dmcf train column1d-20k-widegrav-outr4-jitter2x.toml   (input jitter 1 mm)
+#   dmcf train ../experiments/column1d-widened/column1d-20k-widegrav-more-outr4.toml       (3x the training scenes)
+#   dmcf train ../experiments/column1d-widened/column1d-20k-widegrav-outr4-warm40.toml     (warm-up up to 40 steps)
+#   dmcf train ../experiments/column1d-widened/column1d-20k-widegrav-outr4-jitter2x.toml   (input jitter 1 mm)
 # Each run evaluates its best checkpoint on the test columns (eval.json) and, with
 # keep_checkpoints, leaves stepN.ckpt, which the screens below stress.
 B=${DMCF:-dmcf}; O=${OUT:-../runs/column1d-s42-reports}; PY=${PYTHON:-python3}; mkdir -p $O
@@ -36,7 +36,7 @@ done
 # Compression or jitter: the 40-particle test column at rest under gravity 10, 20 and 30 m/s²,
 # rolled out 200 steps by each best (and the session-41 20k run), against our SPH at 30 m/s².
 for g in 10 20 30; do
-  $PY ../scripts/column_jitter.py scene $S $O/c40-g$g.msgpack.zst --gravity $g
+  $PY ../experiments/column1d-widened/column_jitter.py scene $S $O/c40-g$g.msgpack.zst --gravity $g
 done
 for r in column1d-20k-widegrav-outr4 column1d-50k-widegrav-outr4 column1d-20k-widegrav-more-outr4 \
          column1d-20k-widegrav-outr4-warm40 column1d-20k-widegrav-outr4-jitter2x; do
@@ -45,13 +45,13 @@ for r in column1d-20k-widegrav-outr4 column1d-50k-widegrav-outr4 column1d-20k-wi
   for g in 10 20 30; do
     $B rollout $r.toml --checkpoint $ck --scene $O/c40-g$g.msgpack.zst --steps 200 --out $O/jitter-$r-g$g
   done
-  $PY ../scripts/column_jitter.py report $O/jitter-$r-g*/c40-g*_pred.msgpack.zst
+  $PY ../experiments/column1d-widened/column_jitter.py report $O/jitter-$r-g*/c40-g*_pred.msgpack.zst
 done
 for s in 25000 29000; do
   for g in 10 20 30; do
     $B rollout column1d-50k-widegrav-outr4.toml --checkpoint $R/step$s.ckpt --scene $O/c40-g$g.msgpack.zst --steps 200 --out $O/jitter-step$s-g$g
   done
-  $PY ../scripts/column_jitter.py report $O/jitter-step$s-g*/c40-g*_pred.msgpack.zst
+  $PY ../experiments/column1d-widened/column_jitter.py report $O/jitter-step$s-g*/c40-g*_pred.msgpack.zst
 done
 cat > $O/sph-g30.toml <<TOML
 [dataset]
@@ -68,4 +68,4 @@ min_gravity = 30.0
 max_gravity = 30.0
 TOML
 $B generate $O/sph-g30.toml
-$PY ../scripts/column_jitter.py report $S $O/sph-g30/test/sim_0000_00.msgpack.zst
+$PY ../experiments/column1d-widened/column_jitter.py report $S $O/sph-g30/test/sim_0000_00.msgpack.zst

@@ -20,7 +20,7 @@ for s in 100 200 300 400 500 600 700 800; do
   [ -f $RUN/step$s.ckpt ] && $B stress $C --checkpoint $RUN/step$s.ckpt --scene $S --cases gravity-x0 --json $O/x0-step$s.json --out $O/x0-step$s
 done
 # The initial checkpoint on the test scenes (the run's own evaluation is eval.json).
-$B eval liquid3d-2levels-ft-fast-lowgrav.toml --checkpoint ../models/liquid3d-2levels-ft-fast-lowgrav/step800.ckpt --json $O/eval-init-lowgrav-step800.json
+$B eval ../experiments/liquid3d-two-level/liquid3d-2levels-ft-fast-lowgrav.toml --checkpoint ../experiments/liquid3d-two-level/checkpoints/liquid3d-2levels-ft-fast-lowgrav/step800.ckpt --json $O/eval-init-lowgrav-step800.json
 # The 6 held-out weightless scenes: evaluation and gravity x0 on each.
 $B eval $C --checkpoint $M/best.ckpt --set eval.dataset=$ZG --set eval.generate=data/liquid3d-small-zerograv-eval.toml --json $O/zg-eval-step400.json
 for i in 0 1 2 3 4 5; do

@@ -1,8 +1,8 @@
 #!/bin/bash
 # The weightless-frame measurements of the README (*3D liquid, `-small`*): run from configs/
 # (DMCF = the dmcf binary, OUT = where the reports go).
-B=${DMCF:-dmcf}; O=${OUT:-../runs/weightless-frame}; mkdir -p $O; CFG=liquid3d-2levels-ft-fast-lowgrav.toml
-M=../models/liquid3d-2levels-ft-fast-lowgrav
+B=${DMCF:-dmcf}; O=${OUT:-../runs/weightless-frame}; mkdir -p $O; CFG=../experiments/liquid3d-two-level/liquid3d-2levels-ft-fast-lowgrav.toml
+M=../experiments/liquid3d-two-level/checkpoints/liquid3d-2levels-ft-fast-lowgrav
 V="model.weightless_frame='velocity'"
 $B generate data/liquid3d-small-zerograv-eval.toml
 ZG=../data/liquid3d-small-zerograv-eval
