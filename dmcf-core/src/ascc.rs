@@ -17,11 +17,10 @@ use burn::tensor::Distribution;
 use serde::{Deserialize, Serialize};
 
 use crate::cconv::check_common;
-use crate::conv_kernel::ConvKind;
+use crate::conv::{DeviceStencil, Stencil};
 use crate::error::ConfigError;
 use crate::filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
 use crate::neighbors::NeighborList;
-use crate::stencil::{conv_taps, DeviceStencil, IndexMode, Stencil};
 
 fn default_kernel_size() -> [usize; 3] {
     [6, 6, 6]
@@ -176,30 +175,15 @@ pub fn antisymmetric_kernel(half: Tensor<5>, sym_axis: usize) -> Tensor<5> {
 /// Functional ASCC: `features` `[N, Cin]`, full antisymmetric `kernel` `[Kz, Ky, Kx, Cin, Cout]`
 /// → `[N, Cout]`, as `conv(f; G)_i + f_iᵀ M_i` with `M_i = Σ_j a_ij G(d_ij)`.
 pub fn ascc(features: Tensor<2>, kernel: Tensor<5>, stencil: &DeviceStencil) -> Tensor<2> {
-    let [n, cin] = features.dims();
-    assert_eq!(stencil.num_queries, stencil.num_sources, "ASCC runs on one point set");
-    let [kz, ky, kx, kcin, cout] = kernel.dims();
-    let kv = kz * ky * kx;
-    let flat = kernel.reshape([kv, kcin, cout]);
-    if stencil.index_mode == IndexMode::Fused {
-        // One pass: every tap carries w · (f_i + f_j).
-        if !stencil.host().has_edges() {
-            return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
-        }
-        return crate::fused::conv(features, flat, stencil.host().clone(), ConvKind::Ascc);
-    }
-    let conv_term = conv_taps(features.clone(), flat.clone(), stencil);
-    // M_i = Σ_k S[i, k] · G[k] with S the per-cell tap sums: [N, K] · [K, Cin·Cout].
-    let m = stencil.cell_sums().matmul(flat.reshape([kv, cin * cout])).reshape([n, cin, cout]);
-    let centre_term = (features.reshape([n, cin, 1]) * m).sum_dim(1).reshape([n, cout]);
-    conv_term + centre_term
+    let [kz, ky, kx, cin, cout] = kernel.dims();
+    crate::conv::ascc_taps(features, kernel.reshape([kz * ky * kx, cin, cout]), stencil)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::conv::stencil::IndexMode;
     use crate::neighbors::{fixed_radius_search, Point};
-    use crate::stencil::IndexMode;
     use crate::testing::*;
     use burn::tensor::DType;
     use rand::Rng;

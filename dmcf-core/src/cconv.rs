@@ -10,10 +10,10 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use serde::{Deserialize, Serialize};
 
+use crate::conv::{conv_taps, DeviceStencil, Stencil};
 use crate::error::ConfigError;
 use crate::filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
 use crate::neighbors::NeighborList;
-use crate::stencil::{conv_taps, DeviceStencil, Stencil};
 
 fn default_kernel_size() -> [usize; 3] {
     [4, 4, 4]
@@ -201,8 +201,8 @@ pub fn cconv(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::conv::stencil::IndexMode;
     use crate::neighbors::{fixed_radius_search, Point};
-    use crate::stencil::IndexMode;
     use crate::testing::*;
     use burn::tensor::DType;
     use rand::Rng;

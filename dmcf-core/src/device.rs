@@ -96,7 +96,7 @@ pub fn is_ndarray(device: &Device) -> bool {
 }
 
 /// Whether `device` (with or without autodiff) is a host CPU backend that has the fused
-/// convolution kernel ([`crate::fused`]): NdArray, and Flex where it is compiled in.
+/// convolution kernel ([`crate::conv::fused`]): NdArray, and Flex where it is compiled in.
 pub fn is_host_cpu(device: &Device) -> bool {
     #[cfg(feature = "flex")]
     if device.clone().inner() == Device::flex() {

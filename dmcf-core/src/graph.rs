@@ -12,11 +12,11 @@ use crate::cconv::CConvConfig;
 use crate::filter::{FilterGeometry, Window};
 use rayon::prelude::*;
 
+use crate::conv::stencil::Chunks;
+use crate::conv::stencil::{DeviceStencil, Stencil};
 use crate::neighbors::{
     check_inputs, flat_axes, offsets_of, split_runs, FinderKind, NeighborError, NeighborList, NeighborSearch, Point,
 };
-use crate::stencil::Chunks;
-use crate::stencil::{DeviceStencil, Stencil};
 
 /// Key of a neighbour list: data set, query set, radius bits, ignore_query_point.
 type ListKey = (usize, usize, u32, bool);

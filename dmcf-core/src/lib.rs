@@ -21,28 +21,25 @@
 
 pub mod ascc;
 pub mod cconv;
-pub mod cell_grid;
-pub mod conv_kernel;
+pub mod conv;
 pub mod device;
 pub mod error;
 pub mod filter;
-pub mod fused;
 pub mod graph;
 mod huge_pages;
 pub mod integrator;
 pub mod neighbors;
 pub mod network;
 pub mod simulator;
-pub mod stencil;
 #[cfg(test)]
 pub(crate) mod testing;
 pub mod voxel;
 
 pub use ascc::{ascc, Ascc, AsccConfig};
 pub use cconv::{cconv, CConv, CConvConfig};
+pub use conv::{layout_for, DeviceStencil, IndexMode, Stencil};
 pub use error::ConfigError;
 pub use filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
 pub use neighbors::{fixed_radius_search, NeighborError, NeighborList, Point};
 pub use network::{Network, NetworkConfig, Preset, Variant};
 pub use simulator::{rollout, step, Scene};
-pub use stencil::{layout_for, DeviceStencil, IndexMode, Stencil};

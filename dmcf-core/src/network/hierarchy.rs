@@ -15,6 +15,7 @@ use burn::tensor::activation::relu;
 
 use crate::ascc::{Ascc, AsccConfig};
 use crate::cconv::{CConv, CConvConfig};
+use crate::conv::stencil::int_tensor;
 use crate::graph::StepGraph;
 use crate::network::config::{NetworkConfig, Variant};
 use crate::network::dlf::bias_rows;
@@ -23,7 +24,6 @@ use crate::network::rotation::{mean_row, normalising_rotation, rotate_points, ro
 use crate::network::skips::Skips;
 use crate::network::work::Work;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
-use crate::stencil::int_tensor;
 use crate::voxel::{voxel_sample, VoxelGrid};
 
 /// One hidden CConv: hierarchical layer (1-based), output level, input level.

@@ -6,12 +6,12 @@
 //! so a stencil is built once per step per (neighbour list, filter geometry, window) and shared
 //! by every layer with that geometry. Building one is cheap: it holds the list and the
 //! per-query window sums; the taps themselves are
-//! - computed on the fly, edge by edge, inside the fused kernel ([`crate::conv_kernel`], the
+//! - computed on the fly, edge by edge, inside the fused kernel ([`crate::conv::kernel`], the
 //!   NdArray path), or
 //! - materialised once as a [`TapList`] (four `[T]` arrays) for the generic tensor-op paths.
 //!
 //! A [`DeviceStencil`] prepares a stencil for one device. The generic convolution
-//! ([`conv_taps`] on non-fused modes) is written in plain Burn tensor ops so it runs and
+//! ([`generic_conv_taps`], which [`crate::conv::conv_taps`] calls on non-fused modes) is written in plain Burn tensor ops so it runs and
 //! differentiates on every backend:
 //! - *im2col* (`Cin ≤ Cout`): `A[i·K + k, :] += w · f[j, :]`, then `out = A[N, K·Cin] · W[K·Cin, Cout]`;
 //! - *transposed* (`Cin > Cout`): `H = f · W'[Cin, K·Cout]`, then `out[i, :] += w · H[j·K + k, :]`.
@@ -24,7 +24,7 @@ use std::sync::{Arc, OnceLock};
 use burn::tensor::{DType, Device, IndexingUpdateOp, Int, Tensor, TensorData};
 use rayon::prelude::*;
 
-use crate::conv_kernel::ConvKind;
+use super::layout::{layout_for, TapLayout};
 use crate::filter::{FilterGeometry, TapBatch, Taps, Window, LANES};
 use crate::neighbors::{NeighborList, NeighborSearch, Point};
 
@@ -441,7 +441,7 @@ impl Stencil {
 /// How the per-tap gather and scatter-add are executed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IndexMode {
-    /// The fused host kernel ([`crate::conv_kernel`] behind [`crate::fused`]): taps computed
+    /// The fused host kernel ([`crate::conv::kernel`] behind [`crate::conv::fused`]): taps computed
     /// edge by edge inside the kernel, one GEMM per block of queries, no tap arrays and no
     /// `[T, C]` intermediate. Host CPU backends only (NdArray, Flex); the default there.
     Fused,
@@ -467,7 +467,7 @@ impl IndexMode {
 /// Elements of the largest intermediate the generic path builds in one piece: the gathered
 /// `[T, C]` values with their `[T, C]` `i64` index tensor, and an im2col block `[n·K, C]`.
 /// GPU drivers cap a single buffer (Mesa's lavapipe at 128 MiB; wgpu's default storage binding
-/// limit is the same), so [`conv_taps`] runs over chunks of queries that stay below this
+/// limit is the same), so [`generic_conv_taps`] runs over chunks of queries that stay below this
 /// (every buffer ≤ 32 MiB). A query whose own taps exceed it is a chunk by itself.
 pub const GENERIC_CHUNK_ELEMENTS: usize = 1 << 23;
 
@@ -625,7 +625,8 @@ impl DeviceStencil {
         match self.index_mode {
             IndexMode::Fused => {
                 if self.device.is_autodiff()
-                    && crate::conv_kernel::layout(&self.host, cin, cout) == TapLayout::Transposed
+                    && super::layout::fused_layout(self.host.num_sources, self.host.kernel_volume, cin, cout)
+                        == TapLayout::Transposed
                 {
                     // Its gradients gather per source row.
                     self.host.reverse();
@@ -694,49 +695,13 @@ impl DeviceStencil {
     }
 }
 
-/// Which rows the taps connect.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum TapLayout {
-    /// `[M, C] → [N·K, C]`: `A[i·K + k] += w · f[j]`.
-    Im2col,
-    /// `[M·K, C] → [N, C]`: `out[i] += w · H[j·K + k]`.
-    Transposed,
-}
-
-/// The cheaper layout for `cin → cout` channels: the per-tap work scales with the channels of
-/// the tensor the taps move (`cin` for im2col, `cout` for transposed).
-pub fn layout_for(cin: usize, cout: usize) -> TapLayout {
-    if cin <= cout {
-        TapLayout::Im2col
-    } else {
-        TapLayout::Transposed
-    }
-}
-
-/// The tap-weighted convolution without bias or normalisation:
-/// `out_i = Σ_{taps (i, j, k, w)} w · W[k]ᵀ f_j`.
-///
-/// * `features` — `[M, Cin]` input features of the data points.
-/// * `kernel` — `[K, Cin, Cout]`, the `[Kz, Ky, Kx, Cin, Cout]` kernel with its spatial axes
-///   flattened (cell `z·Ky·Kx + y·Kx + x`).
-/// * returns `[N, Cout]`.
-pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil) -> Tensor<2> {
+/// The generic (tensor-op) path of [`crate::conv::conv_taps`], which checks the shapes and
+/// dispatches: `out_i = Σ_{taps (i, j, k, w)} w · W[k]ᵀ f_j` with `features` `[M, Cin]`, `kernel`
+/// `[K, Cin, Cout]`, returning `[N, Cout]`. Runs in chunks of queries that keep every buffer
+/// below the stencil's chunk size.
+pub fn generic_conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil) -> Tensor<2> {
     let [m, cin] = features.dims();
-    let [kv, kcin, cout] = kernel.dims();
-    assert_eq!(kv, stencil.kernel_volume, "kernel has {kv} cells, stencil {}", stencil.kernel_volume);
-    assert_eq!(kcin, cin, "kernel expects {kcin} input channels, features have {cin}");
-    assert_eq!(
-        m, stencil.num_sources,
-        "features have {m} rows, the neighbour list {} data points",
-        stencil.num_sources
-    );
-    let n = stencil.num_queries;
-    if !stencil.host().has_edges() {
-        return Tensor::zeros([n, cout], (&features.device(), features.dtype()));
-    }
-    if stencil.index_mode == IndexMode::Fused {
-        return crate::fused::conv(features, kernel, stencil.host().clone(), ConvKind::Plain);
-    }
+    let [kv, _, cout] = kernel.dims();
     // The transposed layout's H covers every data point at once; where it would be larger
     // than a chunk, im2col (chunked over queries) keeps every buffer bounded.
     let transposed = layout_for(cin, cout) == TapLayout::Transposed && m * kv * cout <= stencil.chunk_elements;
@@ -875,7 +840,7 @@ mod tests {
                         .with_chunk_elements(elements);
                     let f = feats.clone().require_grad();
                     let k = kernel.clone().require_grad();
-                    let out = conv_taps(f.clone(), k.clone().reshape([kv, cin, cout]), &st);
+                    let out = generic_conv_taps(f.clone(), k.clone().reshape([kv, cin, cout]), &st);
                     let g = (out.clone() * out.clone()).sum().backward();
                     let transposed = layout_for(cin, cout) == TapLayout::Transposed && m * kv * cout <= elements;
                     let pieces = if transposed { st.chunks(cout, 0).len() } else { st.chunks(cin, kv * cin).len() };

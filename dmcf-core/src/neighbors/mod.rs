@@ -16,10 +16,11 @@ use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use crate::cell_grid::CellGrid;
+pub mod cell_grid;
+mod points;
 
-/// A point position, metres. Unused dimensions are 0.
-pub type Point = [f32; 3];
+use cell_grid::CellGrid;
+pub use points::{bbox, Point};
 
 /// Errors of the neighbour search.
 #[derive(Debug, Error, PartialEq)]
@@ -391,19 +392,6 @@ pub(crate) fn split_runs<'a>(
         (a, b, c)
     })
     .collect()
-}
-
-/// Componentwise bounding box `(min, max)` of `points` (`(+∞, −∞)` when empty).
-pub fn bbox(points: &[Point]) -> (Point, Point) {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    (lo, hi)
 }
 
 /// O(N·M) reference search with the same inclusion test; for tests and tiny sets.

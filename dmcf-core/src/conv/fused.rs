@@ -1,8 +1,8 @@
 //! The fused CConv / ASCC op as a Burn backend extension: `fused_conv(features, kernel,
-//! stencil, kind)` runs [`crate::conv_kernel`] in Rust with rayon on the host CPU backends'
+//! stencil, kind)` runs [`crate::conv::kernel`] in Rust with rayon on the host CPU backends'
 //! tensors (NdArray; Flex with `--features flex`), and its autodiff rule calls the kernel's two
 //! gradient functions (each only when its input needs a gradient). Other backends keep the
-//! generic tensor-op path ([`IndexMode`](crate::stencil::IndexMode)).
+//! generic tensor-op path ([`IndexMode`](crate::conv::stencil::IndexMode)).
 // NdArray is deprecated upstream; it is our default CPU backend (see README).
 #![allow(deprecated)]
 
@@ -22,8 +22,9 @@ use burn::backend::TensorMetadata;
 use burn::backend::{backend_extension, Autodiff, AutodiffBackend, Backend, Dispatch};
 use burn::tensor::{Tensor, TensorData};
 
-use crate::conv_kernel::{self, ConvKind};
-use crate::stencil::Stencil;
+use super::kernel as conv_kernel;
+use super::layout::ConvKind;
+use super::stencil::Stencil;
 
 /// Waits for a future the backend has already completed (NdArray reads are synchronous).
 fn ready<F: Future>(f: F) -> F::Output {
@@ -354,8 +355,8 @@ mod tests {
 
     use crate::ascc::{ascc, AsccConfig};
     use crate::cconv::{cconv, CConvConfig};
+    use crate::conv::stencil::{DeviceStencil, IndexMode, Stencil};
     use crate::neighbors::fixed_radius_search;
-    use crate::stencil::{DeviceStencil, IndexMode, Stencil};
     use crate::testing::*;
 
     /// Output, ∂features and ∂kernel of one layer call in `mode` (f32, autodiff NdArray).
@@ -400,7 +401,7 @@ mod tests {
             from_values(f.clone(), [m, cin], &dev, DType::F32),
             kernel(DType::F32),
             st.clone(),
-            crate::conv_kernel::ConvKind::Plain,
+            crate::conv::kernel::ConvKind::Plain,
         ));
         // The same features stored transposed and read through a transposed view.
         let mut ft = vec![0.0; m * cin];
@@ -413,14 +414,14 @@ mod tests {
             from_values(ft, [cin, m], &dev, DType::F32).transpose(),
             kernel(DType::F32),
             st.clone(),
-            crate::conv_kernel::ConvKind::Plain,
+            crate::conv::kernel::ConvKind::Plain,
         ));
         assert_eq!(plain, strided, "a transposed view read different values");
         let double = values(super::conv(
             from_values(f.clone(), [m, cin], &dev, DType::F64),
             kernel(DType::F64),
             st,
-            crate::conv_kernel::ConvKind::Plain,
+            crate::conv::kernel::ConvKind::Plain,
         ));
         assert!(normwise(&plain, &double) < 1e-6, "f64 differs from f32 by {:e}", normwise(&plain, &double));
     }

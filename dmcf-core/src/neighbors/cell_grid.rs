@@ -11,7 +11,7 @@
 //! per-result cost dominated a network step (see `benches`/`bench_search`), while the grid's
 //! runs are contiguous memory and candidate tests are a few flops.
 
-use crate::neighbors::Point;
+use super::points::{bbox, Point};
 
 /// Cells per search radius along each axis. With 2, a query's ball of radius R touches at
 /// most 5 cells per axis (a box of 2.5 R … 3 R) instead of 3 (3 R … 4 R) with 1.
@@ -46,7 +46,7 @@ impl CellGrid {
         }
         let cell = radius / SUBDIVISION;
         let inv_cell = 1.0 / cell;
-        let (lo, hi) = crate::neighbors::bbox(data);
+        let (lo, hi) = bbox(data);
         let mut dims = [1usize; 3];
         let mut cells = 1usize;
         for a in 0..3 {

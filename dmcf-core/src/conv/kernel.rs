@@ -28,21 +28,12 @@ use std::ops::{Add, AddAssign, Mul};
 
 use rayon::prelude::*;
 
-use crate::stencil::{Stencil, TapLayout};
+use super::layout::TapLayout;
+use super::stencil::Stencil;
 
 /// Elements of one im2col block (rows × K·Cin): 4 Mi (16 MiB of f32).
 pub const BLOCK_ELEMS: usize = 1 << 22;
-/// Largest `[M, K·Cout]` intermediate the transposed layout may allocate (1 GiB of f32).
-pub const TRANSPOSED_MAX_ELEMS: usize = 1 << 28;
-
-/// What the kernel computes per tap.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum ConvKind {
-    /// `w · W[k]ᵀ f_j`.
-    Plain,
-    /// `w · W[k]ᵀ (f_i + f_j)` (the ASCC pair term; the stencil's points are one set).
-    Ascc,
-}
+pub use super::layout::{ConvKind, TRANSPOSED_MAX_ELEMS};
 
 /// Float element types the kernel runs in.
 pub trait Real:
@@ -285,11 +276,7 @@ macro_rules! run_row {
 /// The layout the fused kernel uses for `cin → cout` channels on `stencil`: transposed when
 /// it moves fewer channels per tap (`cout < cin`) and its `[M, K·Cout]` intermediate fits.
 pub fn layout(stencil: &Stencil, cin: usize, cout: usize) -> TapLayout {
-    if cin > cout && stencil.num_sources * stencil.kernel_volume * cout <= TRANSPOSED_MAX_ELEMS {
-        TapLayout::Transposed
-    } else {
-        TapLayout::Im2col
-    }
+    super::layout::fused_layout(stencil.num_sources, stencil.kernel_volume, cin, cout)
 }
 
 /// Query rows per im2col block for `kc = K·Cin` columns.
@@ -763,8 +750,8 @@ mod tests {
     /// and window sums, for both kinds and both layouts.
     #[test]
     fn chunked_stencil_gives_the_full_result() {
+        use crate::conv::stencil::Chunks;
         use crate::neighbors::{flat_axes, NeighborSearch};
-        use crate::stencil::Chunks;
         use std::sync::Arc;
         let mut r = rng(23);
         let rad = 0.1;
