@@ -178,7 +178,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
         Some(f) => f.clone(),
         None => {
             let (dataset, _) = first.eval_dataset().context("the first config has no [data] or [eval] dataset")?;
-            crate::train_cmds::ensure_eval_dataset(first)?;
+            crate::dataset::ensure_eval_dataset(first)?;
             split_files(&dataset, &first.eval.split)?.into_iter().next().context("the evaluation split is empty")?
         }
     };
@@ -345,7 +345,17 @@ pub fn bench_cmd(args: &BenchArgs) -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     crate::provenance::write_report(&out.join("bench.json"), &report, &provenance)?;
     dmcf_data::io::write_atomic(&out.join("bench.csv"), csv(&report).as_bytes())?;
-    crate::plot::pareto(&out.join("pareto.png"), &report)?;
+    let points: Vec<crate::plot::ParetoPoint> = report
+        .rows
+        .iter()
+        .map(|r| crate::plot::ParetoPoint {
+            name: &r.name,
+            kind: &r.kind,
+            seconds_per_sim_second: r.seconds_per_sim_second,
+            mean_distance: r.mean_distance,
+        })
+        .collect();
+    crate::plot::pareto(&out.join("pareto.png"), &points)?;
     println!("raw numbers: {}/bench.{{csv,json}}  plot: {}", out.display(), out.join("pareto.png").display());
     Ok(())
 }

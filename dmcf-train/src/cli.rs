@@ -3,22 +3,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-/// The compiled-in backends.
-#[cfg(all(feature = "wgpu", feature = "flex"))]
-const BACKENDS: &str = "ndarray, wgpu, flex";
-#[cfg(all(feature = "wgpu", not(feature = "flex")))]
-const BACKENDS: &str = "ndarray, wgpu";
-#[cfg(all(not(feature = "wgpu"), feature = "flex"))]
-const BACKENDS: &str = "ndarray, flex";
-#[cfg(not(any(feature = "wgpu", feature = "flex")))]
-const BACKENDS: &str = "ndarray";
-
-/// `dmcf --version`: the version, the commit built and the backends compiled in.
-pub fn version() -> String {
-    format!("{} (commit {}; backends: {BACKENDS})", env!("CARGO_PKG_VERSION"), env!("DMCF_COMMIT"))
-}
-
-static VERSION: std::sync::LazyLock<String> = std::sync::LazyLock::new(version);
+static VERSION: std::sync::LazyLock<String> = std::sync::LazyLock::new(crate::provenance::version);
 
 const ABOUT: &str = "Learned particle fluids with guaranteed momentum conservation: DMCF's antisymmetric \
 continuous convolutions (Prantl, Ummenhofer, Koltun, Thuerey, NeurIPS 2022) in Rust. It generates SPH \
@@ -142,7 +127,7 @@ mod tests {
                 assert!(!help.trim().is_empty(), "{name}: argument `{}` has no description", arg.get_id());
             }
         }
-        let v = version();
+        let v = crate::provenance::version();
         assert!(v.contains("commit ") && v.contains("backends: ndarray"), "{v}");
     }
 }

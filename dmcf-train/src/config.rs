@@ -99,6 +99,18 @@ fn d_vframes() -> usize {
     50
 }
 
+/// How frames added at a window change are blended in (`[train] window_blend_rule`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BlendRule {
+    /// Every added frame ramps from 1/blend to 1 over `window_blend` steps.
+    #[default]
+    Uniform,
+    /// The original DMCF code (`pipelines/simulator.py`): with `a = (since + 1)/blend`, the
+    /// k-th added frame of `diff` weighs `clamp(a − k/diff, 0, 1)`, so the later ones follow.
+    Dmcf,
+}
+
 /// `[train]`: docs/method.md §6 (defaults: the 1D column's settings).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -127,7 +139,7 @@ pub struct TrainSection {
     /// How frames added at a window change are blended in: `uniform` (each ramps from
     /// 1/blend to 1) or `dmcf` (the original's: the later ones follow the earlier).
     #[serde(default)]
-    pub window_blend_rule: crate::schedule::BlendRule,
+    pub window_blend_rule: BlendRule,
     /// Maximum warm-up W (frames without gradients) …
     #[serde(default = "d_warmup_max")]
     pub warmup_max: Vec<usize>,

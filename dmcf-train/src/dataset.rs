@@ -4,7 +4,40 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use dmcf_core::simulator::Scene;
+use dmcf_data::generate::{generate, GenerateConfig};
 use dmcf_data::{read_frames, Frame};
+
+use crate::config::TrainConfig;
+
+/// Generates `dataset` from `gen` unless its `split/` exists.
+pub fn ensure(dataset: &std::path::Path, gen: Option<&std::path::Path>, split: &str) -> Result<()> {
+    if dataset.join(split).is_dir() {
+        return Ok(());
+    }
+    let gen =
+        gen.with_context(|| format!("{} has no {split}/ split and no `generate` config is named", dataset.display()))?;
+    let mut g = GenerateConfig::from_file(gen)?;
+    g.dataset.out = dataset.to_path_buf();
+    println!("generating the dataset {} from {}", dataset.display(), gen.display());
+    generate(&g, true)?;
+    Ok(())
+}
+
+/// Generates every dataset the config trains on (and its evaluation set) that is missing.
+pub fn ensure_dataset(cfg: &TrainConfig) -> Result<()> {
+    let data = cfg.data.as_ref().context("the config has no [data] section")?;
+    ensure(&data.dataset, data.generate.as_deref(), "train")?;
+    for x in &data.extra {
+        ensure(&x.dataset, x.generate.as_deref(), "train")?;
+    }
+    ensure_eval_dataset(cfg)
+}
+
+/// Generates the config's evaluation dataset if it is missing.
+pub fn ensure_eval_dataset(cfg: &TrainConfig) -> Result<()> {
+    let (d, g) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
+    ensure(&d, g.as_deref(), &cfg.eval.split)
+}
 
 /// One scene of a split.
 pub struct SceneData {

@@ -10,7 +10,15 @@ use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::bench::{BenchReport, BenchRow};
+/// One row of the plot: a bench row's name, kind (`"network"` or a solver row), wall seconds per
+/// simulated second and mean distance to the reference (metres).
+#[derive(Debug, Clone, Copy)]
+pub struct ParetoPoint<'a> {
+    pub name: &'a str,
+    pub kind: &'a str,
+    pub seconds_per_sim_second: f64,
+    pub mean_distance: f64,
+}
 
 const FONTS: [&str; 3] = [
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
@@ -51,10 +59,9 @@ pub fn pareto_front(rows: &[(f64, f64)]) -> Vec<usize> {
     front
 }
 
-/// Writes the plot of `report` (rows with zero error, the reference itself, are left out).
-pub fn pareto(path: &Path, report: &BenchReport) -> Result<()> {
-    let rows: Vec<&BenchRow> = report
-        .rows
+/// Writes the plot of `points` (rows with zero error, the reference itself, are left out).
+pub fn pareto(path: &Path, points: &[ParetoPoint]) -> Result<()> {
+    let rows: Vec<&ParetoPoint> = points
         .iter()
         .filter(|r| r.mean_distance > 0.0 && r.mean_distance.is_finite() && r.seconds_per_sim_second > 0.0)
         .collect();
@@ -70,7 +77,12 @@ pub fn pareto(path: &Path, report: &BenchReport) -> Result<()> {
     Ok(())
 }
 
-fn draw(buf: &mut [u8], size: (u32, u32), rows: &[&BenchRow], labels: bool) -> Result<(), Box<dyn std::error::Error>> {
+fn draw(
+    buf: &mut [u8],
+    size: (u32, u32),
+    rows: &[&ParetoPoint],
+    labels: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
     let root = BitMapBackend::with_buffer(buf, size).into_drawing_area();
     root.fill(&WHITE)?;
     let xs: Vec<f64> = rows.iter().map(|r| r.seconds_per_sim_second).collect();
@@ -115,7 +127,7 @@ fn draw(buf: &mut [u8], size: (u32, u32), rows: &[&BenchRow], labels: bool) -> R
     chart.draw_series(LineSeries::new(front, BLACK.stroke_width(1)))?;
     // Networks: filled; the same network with skips turned off (`… (no … skip[s])`): hollow,
     // unlabelled (the CSV names them).
-    let variant = |r: &BenchRow| r.name.contains(" (no ");
+    let variant = |r: &ParetoPoint| r.name.contains(" (no ");
     for r in rows.iter().filter(|r| r.kind == "network") {
         let p = (r.seconds_per_sim_second, r.mean_distance);
         let style = if variant(r) { RED.stroke_width(1) } else { RED.filled() };

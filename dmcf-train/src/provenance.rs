@@ -11,6 +11,21 @@ use sha2::{Digest, Sha256};
 
 use crate::config::TrainConfig;
 
+/// The compiled-in backends.
+#[cfg(all(feature = "wgpu", feature = "flex"))]
+const BACKENDS: &str = "ndarray, wgpu, flex";
+#[cfg(all(feature = "wgpu", not(feature = "flex")))]
+const BACKENDS: &str = "ndarray, wgpu";
+#[cfg(all(not(feature = "wgpu"), feature = "flex"))]
+const BACKENDS: &str = "ndarray, flex";
+#[cfg(not(any(feature = "wgpu", feature = "flex")))]
+const BACKENDS: &str = "ndarray";
+
+/// `dmcf --version`: the version, the commit built and the backends compiled in.
+pub fn version() -> String {
+    format!("{} (commit {}; backends: {BACKENDS})", env!("CARGO_PKG_VERSION"), env!("DMCF_COMMIT"))
+}
+
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Provenance {
     /// `dmcf --version`.
@@ -47,7 +62,7 @@ impl Provenance {
             }
         };
         Ok(Provenance {
-            tool: format!("dmcf {}", crate::cli::version()),
+            tool: format!("dmcf {}", version()),
             config: cfg.file.clone(),
             config_sha256: sha256_hex(&settings),
             model,

@@ -2,6 +2,7 @@
 //! rate, rollout length T with the blending of a newly added frame, and maximum warm-up (the
 //! frames each unrolled step is compared with: `unroll`).
 
+pub use crate::config::BlendRule;
 use crate::config::TrainSection;
 
 /// Number of `bounds` at or below `step`.
@@ -12,18 +13,6 @@ fn stage(bounds: &[usize], step: usize) -> usize {
 /// Learning rate at `step`: `lr` halved at each of `lr_halve_at` reached.
 pub fn learning_rate(t: &TrainSection, step: usize) -> f64 {
     t.lr * 0.5f64.powi(stage(&t.lr_halve_at, step) as i32)
-}
-
-/// How frames added at a window change are blended in (`[train] window_blend_rule`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum BlendRule {
-    /// Every added frame ramps from 1/blend to 1 over `window_blend` steps.
-    #[default]
-    Uniform,
-    /// The original DMCF code (`pipelines/simulator.py`): with `a = (since + 1)/blend`, the
-    /// k-th added frame of `diff` weighs `clamp(a − k/diff, 0, 1)`, so the later ones follow.
-    Dmcf,
 }
 
 /// The rollout length T at `step` and the loss weight of each of its frames: frames added at

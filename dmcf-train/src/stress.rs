@@ -163,7 +163,7 @@ pub fn base_scene_file(cfg: &TrainConfig, scene: Option<&Path>) -> Result<PathBu
         return Ok(f.to_path_buf());
     }
     let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
-    crate::train_cmds::ensure_eval_dataset(cfg)?;
+    crate::dataset::ensure_eval_dataset(cfg)?;
     split_files(&dataset, &cfg.eval.split)?
         .into_iter()
         .next()

@@ -3,7 +3,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use dmcf_data::generate::{generate, GenerateConfig};
 
 use crate::config::TrainConfig;
 use crate::eval::{evaluate, evaluate_with, load_network, print_report, rollout_scene};
@@ -81,37 +80,9 @@ pub struct RolloutArgs {
     pub overrides: Vec<String>,
 }
 
-/// Generates `dataset` from `gen` unless its `split/` exists.
-fn ensure(dataset: &std::path::Path, gen: Option<&std::path::Path>, split: &str) -> Result<()> {
-    if dataset.join(split).is_dir() {
-        return Ok(());
-    }
-    let gen =
-        gen.with_context(|| format!("{} has no {split}/ split and no `generate` config is named", dataset.display()))?;
-    let mut g = GenerateConfig::from_file(gen)?;
-    g.dataset.out = dataset.to_path_buf();
-    println!("generating the dataset {} from {}", dataset.display(), gen.display());
-    generate(&g, true)?;
-    Ok(())
-}
-
-fn ensure_dataset(cfg: &TrainConfig) -> Result<()> {
-    let data = cfg.data.as_ref().context("the config has no [data] section")?;
-    ensure(&data.dataset, data.generate.as_deref(), "train")?;
-    for x in &data.extra {
-        ensure(&x.dataset, x.generate.as_deref(), "train")?;
-    }
-    ensure_eval_dataset(cfg)
-}
-
-pub(crate) fn ensure_eval_dataset(cfg: &TrainConfig) -> Result<()> {
-    let (d, g) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
-    ensure(&d, g.as_deref(), &cfg.eval.split)
-}
-
 pub fn train(args: &TrainArgs) -> Result<()> {
     let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
-    ensure_dataset(&cfg)?;
+    crate::dataset::ensure_dataset(&cfg)?;
     let mut trainer = Trainer::new(cfg.clone(), args.resume)?;
     println!(
         "training {:?} ({} parameters) for {} steps on {} ({} training scenes) → {}",
@@ -156,7 +127,7 @@ pub fn eval_output_name(dataset: &Path, split: &str, baseline: Option<&str>) -> 
 
 pub fn eval(args: &EvalArgs) -> Result<()> {
     let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
-    ensure_eval_dataset(&cfg)?;
+    crate::dataset::ensure_eval_dataset(&cfg)?;
     let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
     let name = eval_output_name(&dataset, &cfg.eval.split, args.baseline.as_deref());
     let pictures = cfg.train.out.join(&name);
