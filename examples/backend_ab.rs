@@ -15,8 +15,8 @@
 use std::time::Instant;
 
 use clap::Parser;
-use dmcf_train::config::TrainConfig;
-use dmcf_train::trainer::Trainer;
+use dmcf_train::train::config::TrainConfig;
+use dmcf_train::train::trainer::Trainer;
 
 #[derive(Parser, Debug)]
 struct Args {
@@ -86,11 +86,11 @@ fn rollouts(sides: &[Trainer; 2], reps: usize, median: &dyn Fn(&[f64]) -> f64) -
     use burn::module::Module;
     let cfg = &sides[0].cfg;
     let (dataset, _) = cfg.eval_dataset().ok_or_else(|| anyhow::anyhow!("the config has no evaluation dataset"))?;
-    let file = dmcf_train::dataset::split_files(&dataset, &cfg.eval.split)?
+    let file = dmcf_train::train::dataset::split_files(&dataset, &cfg.eval.split)?
         .into_iter()
         .next()
         .ok_or_else(|| anyhow::anyhow!("{}: the {} split is empty", dataset.display(), cfg.eval.split))?;
-    let scene = dmcf_train::dataset::SceneData::read(&file, cfg.model.gravity)?;
+    let scene = dmcf_train::train::dataset::SceneData::read(&file, cfg.model.gravity)?;
     let frames = cfg.eval.frames.min(scene.frames.len().saturating_sub(1)).max(1);
     let nets = [sides[0].model.valid(), sides[1].model.valid()];
     let mut per_frame = [Vec::new(), Vec::new()];

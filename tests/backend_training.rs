@@ -15,7 +15,7 @@ mod common;
 
 use common::max_abs_diff;
 use common::train_data::{assert_same_steps, config, dataset, log, probe};
-use dmcf_train::trainer::Trainer;
+use dmcf_train::train::trainer::Trainer;
 
 /// A CPU run to step 40 is checkpointed; from there the CPU run and a run on `backend` resumed
 /// from its checkpoint train 20 more steps each (warm-ups, T = 3, a learning-rate halving at 60,

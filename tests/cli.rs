@@ -206,7 +206,7 @@ fn eval_reports_do_not_overwrite_the_training_report() {
 fn average_writes_the_mean_of_its_checkpoints() {
     use dmcf_core::network::average::{average, float_params};
     use dmcf_core::Network;
-    use dmcf_train::checkpoint::{load, save, CheckpointMeta};
+    use dmcf_train::train::checkpoint::{load, save, CheckpointMeta};
 
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();

@@ -28,8 +28,9 @@ fn column(dir: &Path) -> (PathBuf, PathBuf) {
     #[allow(deprecated)]
     let net = Network::init_seeded(&cfg.model, &burn::tensor::Device::ndarray(), 0);
     let ck = dir.join("random.ckpt");
-    dmcf_train::checkpoint::save(&ck, &dmcf_train::checkpoint::CheckpointMeta::default(), &net, None).unwrap();
-    let scene = dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0].clone();
+    dmcf_train::train::checkpoint::save(&ck, &dmcf_train::train::checkpoint::CheckpointMeta::default(), &net, None)
+        .unwrap();
+    let scene = dmcf_train::train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0].clone();
     (ck, scene)
 }
 
@@ -120,7 +121,7 @@ fn an_interrupted_training_saves_its_checkpoint() {
     assert!(!out.status.success(), "{err}");
     assert!(err.contains("interrupted after step") && err.contains("--resume"), "{err}");
     assert!(err.contains("train: ") && err.contains("/100000 steps"), "progress lines without a terminal: {err}");
-    let ck = dmcf_train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap();
+    let ck = dmcf_train::train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap();
     assert!(ck.meta.step >= 3, "checkpoint of step {}", ck.meta.step);
     let logged = std::fs::read_to_string(&log).unwrap().lines().count();
     assert_eq!(ck.meta.step, logged, "the checkpoint holds every logged step");
@@ -128,5 +129,5 @@ fn an_interrupted_training_saves_its_checkpoint() {
     let resume = ["train", s(&c), "--resume", "--set", "train.checkpoint_every=100000", "--set", &steps, "--no-eval"];
     let (ok, _, err) = dmcf(&resume, &[]);
     assert!(ok, "{err}");
-    assert_eq!(dmcf_train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap().meta.step, ck.meta.step + 2);
+    assert_eq!(dmcf_train::train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap().meta.step, ck.meta.step + 2);
 }

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use dmcf_data::generate::{generate, GenerateConfig};
-use dmcf_train::config::TrainSection;
+use dmcf_train::train::config::TrainSection;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -81,7 +81,7 @@ fn train_configs_parse_and_name_existing_generators() {
     let files = train_configs();
     assert!(files.len() >= 60, "{files:?}");
     for f in &files {
-        let cfg = dmcf_train::config::TrainConfig::from_file(f, &[]).unwrap_or_else(|e| panic!("{e}"));
+        let cfg = dmcf_train::train::config::TrainConfig::from_file(f, &[]).unwrap_or_else(|e| panic!("{e}"));
         cfg.model.validate().unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         let extra = cfg.data.iter().flat_map(|d| d.extra.iter().filter_map(|x| x.generate.clone()));
         let gens = cfg.data.iter().filter_map(|d| d.generate.clone()).chain(extra).chain(cfg.eval.generate.clone());
@@ -91,9 +91,10 @@ fn train_configs_parse_and_name_existing_generators() {
         // A fine-tuning run starts from a committed checkpoint of the same model (but for what
         // `train.init` may change, e.g. rotation normalisation).
         if let Some(init) = &cfg.train.init {
-            let ck =
-                dmcf_train::checkpoint::load(init).unwrap_or_else(|e| panic!("{}: train.init: {e:#}", f.display()));
-            dmcf_train::trainer::check_init(&ck, &cfg, init).unwrap_or_else(|e| panic!("{}: {e:#}", f.display()));
+            let ck = dmcf_train::train::checkpoint::load(init)
+                .unwrap_or_else(|e| panic!("{}: train.init: {e:#}", f.display()));
+            dmcf_train::train::trainer::check_init(&ck, &cfg, init)
+                .unwrap_or_else(|e| panic!("{}: {e:#}", f.display()));
         }
     }
 }
@@ -108,8 +109,8 @@ fn small_variants_have_the_full_schedule_shape() {
         let full_name = f.file_name().unwrap().to_string_lossy().replace("-small", "");
         let full = f.with_file_name(full_name);
         let (s, l) = (
-            dmcf_train::config::TrainConfig::from_file(f, &[]).unwrap(),
-            dmcf_train::config::TrainConfig::from_file(&full, &[]).unwrap(),
+            dmcf_train::train::config::TrainConfig::from_file(f, &[]).unwrap(),
+            dmcf_train::train::config::TrainConfig::from_file(&full, &[]).unwrap(),
         );
         assert_eq!(s.model, l.model, "{}", f.display());
         assert_same_schedule_shape(&s.train, &l.train, &f.display().to_string());
@@ -160,9 +161,9 @@ fn step_count_variants_stretch_the_same_schedule() {
     assert!(families.contains_key("liquid3d-2levels-#k-widegrav"), "{families:?}");
     assert!(families.len() >= 4, "{families:?}");
     for files in families.values() {
-        let first = dmcf_train::config::TrainConfig::from_file(&files[0], &[]).unwrap();
+        let first = dmcf_train::train::config::TrainConfig::from_file(&files[0], &[]).unwrap();
         for f in &files[1..] {
-            let other = dmcf_train::config::TrainConfig::from_file(f, &[]).unwrap();
+            let other = dmcf_train::train::config::TrainConfig::from_file(f, &[]).unwrap();
             let what = format!("{} against {}", f.display(), files[0].display());
             assert_eq!(first.model, other.model, "{what}");
             assert_eq!(first.data.as_ref().map(|d| &d.dataset), other.data.as_ref().map(|d| &d.dataset), "{what}");

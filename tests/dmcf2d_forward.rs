@@ -19,7 +19,7 @@ use burn::prelude::*;
 use common::{fixture, max_abs_diff, Fixture};
 use dmcf_core::network::import::import_dmcf;
 use dmcf_core::simulator::{rollout, Scene};
-use dmcf_train::config::TrainConfig;
+use dmcf_train::train::config::TrainConfig;
 use serde_json::Value;
 
 /// 10× the fixture's per-step noise floor of the positions, metres.

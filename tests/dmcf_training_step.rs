@@ -1,6 +1,6 @@
 //! One training step of the original DMCF code (TensorFlow + Open3D, `pipelines/simulator.py`
 //! `train`, optimiser update left out) against ours through the trainer's own path
-//! (`dmcf_train::unroll::unroll`, the config's `[model]` and `[train]`): the published Liquid3d
+//! (`dmcf_train::train::unroll::unroll`, the config's `[model]` and `[train]`): the published Liquid3d
 //! model on two 3D scenes (`tests/fixtures/dmcf/train_step_case{1,3}`) and the paper's 2D
 //! network with seeded weights (`tests/fixtures/dmcf2d/wbcsph_train_step_A`).
 //!
@@ -30,8 +30,8 @@ use burn::prelude::*;
 use common::{fixture, max_abs_diff, Fixture};
 use dmcf_core::network::import::{dmcf_variables, import_dmcf};
 use dmcf_core::simulator::Scene;
-use dmcf_train::config::TrainConfig;
-use dmcf_train::unroll::{unroll, UnrollSettings};
+use dmcf_train::train::config::TrainConfig;
+use dmcf_train::train::unroll::{unroll, UnrollSettings};
 use serde_json::Value;
 
 type P3 = [f32; 3];
@@ -187,7 +187,7 @@ fn training_step_equals_the_original(config: &str, case: &str) {
             // The loss, with the original's n_i: it may differ by what the positions do,
             // fac · mean_i w_i |Δx_i| (the distance is 1-Lipschitz), and by rounding.
             let y = frame(&fx, &key("pos"), step.target);
-            let l = dmcf_train::loss::frame_loss(
+            let l = dmcf_train::train::loss::frame_loss(
                 step.pred.clone(),
                 dmcf_core::simulator::tensor_points(&y, &dev),
                 &n_ref,

@@ -9,8 +9,8 @@ use dmcf_core::device::{device, BackendKind};
 use dmcf_core::simulator::{host_points, step, tensor_points};
 use dmcf_core::Network;
 use dmcf_data::metrics::{mean_distance, rmse};
-use dmcf_train::dataset::{split_files, SceneData};
 use dmcf_train::eval::{evaluate, one_step, predict};
+use dmcf_train::train::dataset::{split_files, SceneData};
 
 #[test]
 fn one_step_errors_start_every_step_from_the_ground_truth() {

@@ -39,8 +39,9 @@ fn every_released_model_matches_its_card_and_config() {
         assert_eq!(dmcf_train::provenance::sha256_hex(&bytes), quoted(&get("sha256")), "{name}: sha256");
 
         let config = root.join(quoted(&get("training config")));
-        let cfg = dmcf_train::config::TrainConfig::from_file(&config, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let ck = dmcf_train::checkpoint::load(&ckpt).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        let cfg =
+            dmcf_train::train::config::TrainConfig::from_file(&config, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let ck = dmcf_train::train::checkpoint::load(&ckpt).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         assert_eq!(ck.meta.model, cfg.model_table, "{name}: the checkpoint's [model] is not its config's");
         // `| step, seed | 400 of 800 …, training seed 0 …`
         let ss = get("step, seed");

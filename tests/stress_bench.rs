@@ -11,21 +11,23 @@ use common::train_data::{config, dataset};
 use dmcf_core::Network;
 use dmcf_data::generate::{generate, GenerateConfig};
 use dmcf_data::stability::{energy_budget, extent_along, kinetic_energy, total_mass, Walls};
-use dmcf_train::dataset::{split_files, SceneData};
-use dmcf_train::stress::{stress, StressArgs};
+use dmcf_train::diagnostics::stress::{stress, StressArgs};
+use dmcf_train::train::dataset::{split_files, SceneData};
 
 /// A random (untrained) column network saved as `dir/random.ckpt`, with the tiny dataset and
 /// config `dir/c.toml`.
-fn random_model(dir: &std::path::Path) -> dmcf_train::config::TrainConfig {
+fn random_model(dir: &std::path::Path) -> dmcf_train::train::config::TrainConfig {
     let (cfg, net, _) = random_network_on_a_test_scene(dir);
-    let meta = dmcf_train::checkpoint::CheckpointMeta::default();
-    dmcf_train::checkpoint::save(&dir.join("random.ckpt"), &meta, &net, None).unwrap();
+    let meta = dmcf_train::train::checkpoint::CheckpointMeta::default();
+    dmcf_train::train::checkpoint::save(&dir.join("random.ckpt"), &meta, &net, None).unwrap();
     cfg
 }
 
 /// The tiny column dataset and config in `dir`, a random (untrained) network of that config and
 /// the first test scene.
-fn random_network_on_a_test_scene(dir: &std::path::Path) -> (dmcf_train::config::TrainConfig, Network, SceneData) {
+fn random_network_on_a_test_scene(
+    dir: &std::path::Path,
+) -> (dmcf_train::train::config::TrainConfig, Network, SceneData) {
     dataset(dir);
     let cfg = config(dir, "c", &[]);
     #[allow(deprecated)]
@@ -39,7 +41,7 @@ fn random_network_on_a_test_scene(dir: &std::path::Path) -> (dmcf_train::config:
 fn args(config: &std::path::Path, cases: &[&str]) -> StressArgs {
     StressArgs {
         config: config.to_path_buf(),
-        checkpoint: None,
+        checkpoint: Default::default(),
         scene: None,
         frames: Some(60),
         short_frames: 20,
@@ -47,7 +49,7 @@ fn args(config: &std::path::Path, cases: &[&str]) -> StressArgs {
         seed: 0,
         json: None,
         out: None,
-        overrides: Vec::new(),
+        overrides: Default::default(),
         baseline: None,
         sph_dt: None,
     }
@@ -93,7 +95,7 @@ fn an_untrained_network_breaks_the_bounds_and_adversarial_scenes_are_defined() {
     let (cfg, net, scene) = random_network_on_a_test_scene(dir);
     let cases = ["long", "tiled-x10", "gravity-rotated", "coincident", "single", "empty"];
     let report = stress(
-        &dmcf_train::stress::Model::Network(&net),
+        &dmcf_train::diagnostics::stress::Model::Network(&net),
         &cfg,
         &scene,
         &args(&dir.join("c.toml"), &cases),
@@ -126,7 +128,7 @@ fn a_case_run_alone_reproduces_its_full_suite_result() {
     let dir = tmp.path();
     let (cfg, net, scene) = random_network_on_a_test_scene(dir);
     let kick = |cases: &[&str]| {
-        let model = dmcf_train::stress::Model::Network(&net);
+        let model = dmcf_train::diagnostics::stress::Model::Network(&net);
         let report = stress(&model, &cfg, &scene, &args(&dir.join("c.toml"), cases), &dir.join("pics")).unwrap();
         let mut v = serde_json::to_value(report.cases.iter().find(|c| c.case == "kick").unwrap()).unwrap();
         v.as_object_mut().unwrap().remove("seconds");
@@ -175,7 +177,7 @@ fn bench_measures_every_row_against_the_reference() {
     let dir = tmp.path();
     random_model(dir);
     let model = format!("{}={}", dir.join("c.toml").display(), dir.join("random.ckpt").display());
-    let args = dmcf_train::bench::BenchArgs {
+    let args = dmcf_train::diagnostics::bench::BenchArgs {
         configs: vec![model],
         scene: None,
         frames: 10,
@@ -185,9 +187,9 @@ fn bench_measures_every_row_against_the_reference() {
         drop_levels: vec![1_000_000],
         repeat: 1,
         out: Some(dir.join("bench")),
-        overrides: Vec::new(),
+        overrides: Default::default(),
     };
-    let r = dmcf_train::bench::bench(&args).unwrap();
+    let r = dmcf_train::diagnostics::bench::bench(&args).unwrap();
     let kinds: Vec<&str> = r.rows.iter().map(|r| r.kind.as_str()).collect();
     // All skips, none, each of the four alone off, the levels dropped.
     let mut want = vec!["reference", "sph", "sph"];
@@ -215,7 +217,7 @@ fn bench_measures_every_row_against_the_reference() {
         let sum = s.search + s.stencils + s.network + s.integrate + s.host;
         assert!((sum - 1.0).abs() < 1e-6, "shares add to {sum}");
     }
-    dmcf_train::bench::bench_cmd(&args).unwrap();
+    dmcf_train::cli::bench::run(&args).unwrap();
     let csv = std::fs::read_to_string(dir.join("bench/bench.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + r.rows.len());
     assert!(dir.join("bench/bench.json").exists());
@@ -231,9 +233,9 @@ fn the_reference_solver_passes_its_stress_suite() {
     let dir = tmp.path();
     dataset(dir);
     let cfg = config(dir, "c", &[]);
-    let m = dmcf_train::baseline::manifest(&dir.join("ds")).unwrap();
+    let m = dmcf_train::eval::baseline::manifest(&dir.join("ds")).unwrap();
     let init = m.config.family.scene(m.seed, 0);
-    let model = dmcf_train::stress::Model::Sph { solver: init.solver.clone(), frame_dt: init.frame_dt };
+    let model = dmcf_train::diagnostics::stress::Model::Sph { solver: init.solver.clone(), frame_dt: init.frame_dt };
     let files = split_files(&dir.join("ds"), "test").unwrap();
     let scene = SceneData::read(&files[0], cfg.model.gravity).unwrap();
     let cases = [
@@ -262,7 +264,7 @@ fn the_reference_solver_passes_its_stress_suite() {
     // the start) spread over the whole width (a last-frame picture would be one vertical line of
     // dots at the centre), and nothing left the frame.
     let png = image::open(dir.join("pics/long.png")).unwrap().to_rgb8();
-    let (pred, outside) = (dmcf_train::picture::PRED, dmcf_train::picture::OUTSIDE);
+    let (pred, outside) = (dmcf_train::eval::picture::PRED, dmcf_train::eval::picture::OUTSIDE);
     let cols: Vec<u32> =
         (0..png.width()).filter(|&x| (0..png.height()).any(|y| png.get_pixel(x, y).0 == pred)).collect();
     assert_eq!(cols.len(), 61, "{cols:?}");
@@ -309,7 +311,7 @@ fn the_wall_free_cases_hold_an_ascc_networks_momentum_and_catch_a_nosym_one() {
             let file = &split_files(&dir.join(ds), "test").unwrap()[0];
             let scene = SceneData::read(file, cfg.model.gravity).unwrap();
             let cases = ["free-fall", "weightless"];
-            let model = dmcf_train::stress::Model::Network(&net);
+            let model = dmcf_train::diagnostics::stress::Model::Network(&net);
             let report =
                 stress(&model, &cfg, &scene, &args(&dir.join(format!("{name}.toml")), &cases), &dir.join(&name))
                     .unwrap();
@@ -340,7 +342,7 @@ fn the_wall_free_cases_hold_an_ascc_networks_momentum_and_catch_a_nosym_one() {
 /// CConv output layer (No-Sym) breaks both by orders of magnitude more.
 #[test]
 fn the_linearised_ascc_step_conserves_momentum_and_a_nosym_one_does_not() {
-    use dmcf_train::linear::{jacobian, step_map, StateLayout};
+    use dmcf_train::diagnostics::linear::{jacobian, step_map, StateLayout};
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     dataset(dir);
@@ -355,7 +357,7 @@ fn the_linearised_ascc_step_conserves_momentum_and_a_nosym_one_does_not() {
         let sd = SceneData::read(file, cfg.model.gravity).unwrap();
         let f0 = &sd.frames[0];
         let scene = dmcf_core::simulator::Scene { boundary: Vec::new(), normals: Vec::new(), ..sd.scene.clone() };
-        let model = dmcf_train::stress::Model::Network(&net);
+        let model = dmcf_train::diagnostics::stress::Model::Network(&net);
         let layout = StateLayout { axes: cfg.model.active_axes(), template: f0.pos.clone() };
         let mut f = step_map(&model, &scene, &layout);
         let s = layout.flatten(&f0.pos, &f0.vel);
@@ -395,13 +397,13 @@ fn the_linearised_ascc_step_conserves_momentum_and_a_nosym_one_does_not() {
 /// the option.
 #[test]
 fn linearise_reports_the_rest_state_and_rejects_bad_settings() {
-    use dmcf_train::linear::{linearise, LineariseArgs};
+    use dmcf_train::diagnostics::linear::{linearise, LineariseArgs};
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let (cfg, net, scene) = random_network_on_a_test_scene(dir);
     let args = |max_dim: usize, eps: f64| LineariseArgs {
         config: dir.join("c.toml"),
-        checkpoint: None,
+        checkpoint: Default::default(),
         scene: None,
         gravity_scale: 1.0,
         eps,
@@ -412,9 +414,9 @@ fn linearise_reports_the_rest_state_and_rejects_bad_settings() {
         max_dim,
         json: None,
         max_amplitude: None,
-        overrides: Vec::new(),
+        overrides: Default::default(),
     };
-    let model = dmcf_train::stress::Model::Network(&net);
+    let model = dmcf_train::diagnostics::stress::Model::Network(&net);
     let n = scene.frames[0].pos.len();
     let err = linearise(&model, &cfg, &scene, &args(2 * n - 1, 0.005)).unwrap_err().to_string();
     assert!(err.contains("--max-dim") && err.contains(&format!("{}", 2 * n)), "{err}");

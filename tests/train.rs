@@ -4,7 +4,7 @@
 mod common;
 
 use common::train_data::{config, dataset, log};
-use dmcf_train::trainer::Trainer;
+use dmcf_train::train::trainer::Trainer;
 
 #[test]
 fn resumed_training_equals_the_uninterrupted_run() {
@@ -40,8 +40,8 @@ fn resumed_training_equals_the_uninterrupted_run() {
     let probe = |t: &Trainer| {
         use burn::module::Module;
         let net = t.model.valid();
-        let sd = dmcf_train::dataset::SceneData::read(
-            &dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0],
+        let sd = dmcf_train::train::dataset::SceneData::read(
+            &dmcf_train::train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0],
             [0.0, -10.0, 0.0],
         )
         .unwrap();
@@ -58,12 +58,12 @@ fn resumed_training_equals_the_uninterrupted_run() {
     #[allow(deprecated)]
     let dev = burn::tensor::Device::ndarray();
     let params = |f: &str| {
-        let ck = dmcf_train::checkpoint::load(&dir.join("b").join(f)).unwrap();
+        let ck = dmcf_train::train::checkpoint::load(&dir.join("b").join(f)).unwrap();
         (ck.meta.step, float_params(&ck.model(dmcf_core::Network::init(&b.cfg.model, &dev)).unwrap()))
     };
     let last = params("last.ckpt").1;
     for step in [25, 50, 75, 100] {
-        let (s, p) = params(&dmcf_train::trainer::step_checkpoint_name(step));
+        let (s, p) = params(&dmcf_train::train::trainer::step_checkpoint_name(step));
         assert_eq!(s, step);
         let same = p.iter().zip(&last).all(|(x, y)| x.0.iter().zip(&y.0).all(|(u, v)| u.to_bits() == v.to_bits()));
         assert_eq!(same, step == 100, "step{step}.ckpt against the final parameters");

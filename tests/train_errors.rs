@@ -5,8 +5,8 @@
 mod common;
 
 use common::train_data::{config, dataset};
-use dmcf_train::config::TrainConfig;
-use dmcf_train::trainer::Trainer;
+use dmcf_train::train::config::TrainConfig;
+use dmcf_train::train::trainer::Trainer;
 
 #[test]
 fn a_blow_up_stops_with_the_step_and_keeps_the_last_checkpoint() {
@@ -17,7 +17,7 @@ fn a_blow_up_stops_with_the_step_and_keeps_the_last_checkpoint() {
     let err = format!("{:#}", t.run(None, false).unwrap_err());
     assert!(err.contains("step") && err.contains("non-finite"), "{err}");
     assert!(err.contains("last good checkpoint"), "{err}");
-    let ck = dmcf_train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap();
+    let ck = dmcf_train::train::checkpoint::load(&dir.join("c/last.ckpt")).unwrap();
     assert!(ck.meta.step >= 1 && ck.meta.step < 100, "checkpoint of step {}", ck.meta.step);
 }
 
@@ -28,12 +28,12 @@ fn sph_baseline_with_the_data_step_reproduces_the_data() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     dataset(dir);
-    let m = dmcf_train::baseline::manifest(&dir.join("ds")).unwrap();
-    let file = &dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0];
-    let sd = dmcf_train::dataset::SceneData::read(file, [0.0, -10.0, 0.0]).unwrap();
+    let m = dmcf_train::eval::baseline::manifest(&dir.join("ds")).unwrap();
+    let file = &dmcf_train::train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0];
+    let sd = dmcf_train::train::dataset::SceneData::read(file, [0.0, -10.0, 0.0]).unwrap();
     let fine = m.config.family.scene(m.seed, 0).solver.max_dt();
     let err = |dt: f64| {
-        let (frames, _) = dmcf_train::baseline::sph_rollout(&m, &sd, 20, dt).unwrap();
+        let (frames, _) = dmcf_train::eval::baseline::sph_rollout(&m, &sd, 20, dt).unwrap();
         assert_eq!(frames.len(), 21);
         frames[20].pos.iter().zip(&sd.frames[20].pos).map(|(a, b)| (a[1] - b[1]).abs()).fold(0.0f32, f32::max)
     };

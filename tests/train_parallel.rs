@@ -6,7 +6,7 @@ mod common;
 use burn::module::Module;
 use common::max_abs_diff;
 use common::train_data::{assert_same_steps, config, dataset, log, probe};
-use dmcf_train::trainer::Trainer;
+use dmcf_train::train::trainer::Trainer;
 
 /// Data-parallel training (`train.workers = 2`: the batch's two scenes on two model replicas
 /// with their own autodiff graphs, gradients summed) takes the steps of one worker: the same

@@ -58,6 +58,23 @@ pub fn vector3(s: &str) -> Result<[f32; 3], String> {
     Ok(v)
 }
 
+/// `--set section.key=value`, the one override flag of every command that reads a training config.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct Overrides {
+    /// Override a config key: `--set section.key=value` (TOML value; repeatable; a relative
+    /// path is from the current directory).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+/// `--checkpoint`, the model of every command that runs one.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct CheckpointArg {
+    /// Checkpoint (default: the config's [weights], or the run's best.ckpt).
+    #[arg(long)]
+    pub checkpoint: Option<std::path::PathBuf>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,7 +9,7 @@ use anyhow::Result;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
-use crate::config::TrainConfig;
+use crate::train::config::TrainConfig;
 
 /// The compiled-in backends.
 #[cfg(all(feature = "wgpu", feature = "flex"))]
@@ -54,12 +54,13 @@ impl Provenance {
         let (model, checkpoint_step) = match (baseline, checkpoint, &cfg.weights) {
             (Some(b), _, _) => (format!("baseline {b}"), None),
             (None, Some(ck), _) => {
-                (format!("checkpoint {}", ck.display()), Some(crate::checkpoint::load(ck)?.meta.step))
+                (format!("checkpoint {}", ck.display()), Some(crate::train::checkpoint::load(ck)?.meta.step))
             }
             (None, None, Some(w)) => (format!("weights {}", w.file.display()), None),
-            (None, None, None) => {
-                (format!("checkpoint {}", best.display()), crate::checkpoint::load(&best).ok().map(|c| c.meta.step))
-            }
+            (None, None, None) => (
+                format!("checkpoint {}", best.display()),
+                crate::train::checkpoint::load(&best).ok().map(|c| c.meta.step),
+            ),
         };
         Ok(Provenance {
             tool: format!("dmcf {}", version()),

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use dmcf_data::generate::{generate, GenerateConfig};
-use dmcf_train::config::TrainConfig;
+use dmcf_train::train::config::TrainConfig;
 
 /// Writes `dir/ds`: 3 train, 1 valid, 1 test column of 2–8 particles × 24 frames.
 pub fn dataset(dir: &Path) {
@@ -77,8 +77,8 @@ pub fn assert_same_steps(a: &[serde_json::Value], b: &[serde_json::Value], rows:
 
 /// The last positions of a `frames`-frame rollout of the first test scene of `dir/ds`.
 pub fn probe(net: &dmcf_core::Network, dir: &Path, frames: usize) -> Vec<[f32; 3]> {
-    let sd = dmcf_train::dataset::SceneData::read(
-        &dmcf_train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0],
+    let sd = dmcf_train::train::dataset::SceneData::read(
+        &dmcf_train::train::dataset::split_files(&dir.join("ds"), "test").unwrap()[0],
         [0.0, -10.0, 0.0],
     )
     .unwrap();

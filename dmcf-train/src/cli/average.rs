@@ -1,6 +1,5 @@
-//! `dmcf average`: one checkpoint whose parameters are the elementwise mean of several
-//! checkpoints of one model (for instance the last checkpoints of a run, as in stochastic
-//! weight averaging); see [`dmcf_core::network::average`].
+//! `dmcf average`: the elementwise mean of several checkpoints of one model, written as one
+//! checkpoint (see [`dmcf_core::network::average`]).
 
 use std::path::PathBuf;
 
@@ -8,10 +7,11 @@ use anyhow::{Context, Result};
 use dmcf_core::network::average::average;
 use dmcf_core::Network;
 
-use crate::checkpoint::{self, CheckpointMeta};
-use crate::config::TrainConfig;
 use crate::eval::eval_device;
-use crate::trainer::check_average;
+use crate::train::average::averaged_meta;
+use crate::train::checkpoint;
+use crate::train::config::TrainConfig;
+use crate::train::trainer::check_average;
 
 /// Options of `dmcf average`.
 #[derive(clap::Args, Debug)]
@@ -25,25 +25,13 @@ pub struct AverageArgs {
     /// temp file and renamed).
     #[arg(long)]
     pub out: PathBuf,
-    /// Override a key of the config: `--set model.weightless_frame="velocity"` (repeatable).
-    #[arg(long = "set")]
-    pub overrides: Vec<String>,
-}
-
-/// The averaged checkpoint's metadata: the latest input step, no validation error (the average
-/// was never validated), the config's `[model]`, and the inputs.
-pub fn averaged_meta(cfg: &TrainConfig, inputs: &[(PathBuf, usize)]) -> CheckpointMeta {
-    CheckpointMeta {
-        step: inputs.iter().map(|(_, s)| *s).max().unwrap_or(0),
-        best_valid: None,
-        model: cfg.model_table.clone(),
-        averaged_from: inputs.iter().map(|(p, s)| format!("{} (step {s})", p.display())).collect(),
-    }
+    #[command(flatten)]
+    pub overrides: crate::arg_values::Overrides,
 }
 
 /// Runs `dmcf average`.
-pub fn average_cmd(args: &AverageArgs) -> Result<()> {
-    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
+pub fn run(args: &AverageArgs) -> Result<()> {
+    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides.set)?;
     let dev = eval_device(&cfg)?;
     let mut nets = Vec::new();
     let mut inputs = Vec::new();

@@ -1,22 +1,12 @@
-//! `dmcf inspect` and `dmcf compare`: dataset files in the original format.
+//! `dmcf compare`: every metric between a predicted and a ground-truth rollout file.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use dmcf_data::compare::{compare, CompareOptions};
-use dmcf_data::summary::{dataset_files, file_dt, summarize_file, FileSummary};
+use dmcf_data::summary::file_dt;
 
 use crate::arg_values::{at_least_one, positive_f32, positive_f64, vector3};
-
-/// Options of `dmcf inspect`.
-#[derive(clap::Args, Debug)]
-pub struct InspectArgs {
-    /// A `*.msgpack.zst` file or a directory of them (searched recursively).
-    pub path: PathBuf,
-    /// Write the summaries as JSON here instead of printing text (`-`: standard output).
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-}
 
 /// Options of `dmcf compare`.
 #[derive(clap::Args, Debug)]
@@ -54,57 +44,12 @@ pub struct CompareArgs {
     pub metrics: Vec<String>,
 }
 
-fn print_summary(s: &FileSummary) {
-    println!("{}", s.file.display());
-    println!("  frames {}, scenes {:?}", s.frames, s.scenes);
-    println!(
-        "  fluid particles {}..{}, boundary particles {}",
-        s.fluid_particles[0], s.fluid_particles[1], s.boundary_particles
-    );
-    println!("  fields {}", s.fields.join(", "));
-    match (s.dt_manifest, s.dt_estimate) {
-        (Some(dt), _) => println!("  dt (dataset manifest) {dt} s"),
-        (None, Some(dt)) => println!("  dt (estimated from the frames) {dt:.6} s"),
-        (None, None) => println!("  dt unknown (no manifest; the frames do not determine it)"),
-    }
-    if let Some(g) = s.gravity {
-        println!("  gravity {g:?} m/s²");
-    }
-    if let Some([lo, hi]) = s.bbox {
-        println!("  bounding box {lo:?} .. {hi:?} m");
-    }
-}
-
-pub fn inspect(args: &InspectArgs) -> Result<()> {
-    let files = if args.path.is_dir() {
-        let f = dataset_files(&args.path)?;
-        if f.is_empty() {
-            bail!("{}: no *.msgpack.zst files below this directory", args.path.display());
-        }
-        f
-    } else {
-        vec![args.path.clone()]
-    };
-    let summaries = files.iter().map(|f| summarize_file(f)).collect::<Result<Vec<_>, _>>()?;
-    if let Some(json) = &args.json {
-        dmcf_data::io::write_atomic(json, format!("{}\n", serde_json::to_string_pretty(&summaries)?).as_bytes())?;
-    } else {
-        for s in &summaries {
-            print_summary(s);
-        }
-        if summaries.len() > 1 {
-            let frames: usize = summaries.iter().map(|s| s.frames).sum();
-            println!("{} files, {frames} frames in total", summaries.len());
-        }
-    }
-    Ok(())
-}
-
 fn read(path: &Path) -> Result<Vec<dmcf_data::Frame>> {
     dmcf_data::read_frames(path).with_context(|| format!("reading {}", path.display()))
 }
 
-pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
+/// Runs `dmcf compare`.
+pub fn run(args: &CompareArgs) -> Result<()> {
     let pred = read(&args.pred)?;
     let truth = read(&args.truth)?;
     if pred.is_empty() || truth.is_empty() {
@@ -190,63 +135,5 @@ pub fn compare_cmd(args: &CompareArgs) -> Result<()> {
             opt_fmt(f.momentum_change)
         );
     }
-    Ok(())
-}
-
-/// Options of `dmcf generate`.
-#[derive(clap::Args, Debug)]
-pub struct GenerateArgs {
-    /// A generation config (`configs/data/*.toml`).
-    pub config: PathBuf,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
-}
-
-pub fn generate(args: &GenerateArgs) -> Result<()> {
-    let cfg = dmcf_data::generate::GenerateConfig::from_file(&args.config)?;
-    let t = std::time::Instant::now();
-    let written = dmcf_data::generate::generate(&cfg, !args.quiet)?;
-    let s = &cfg.dataset.splits;
-    println!(
-        "{}: {} scenes written, {} already present, in {:.1} s",
-        cfg.dataset.out.display(),
-        written,
-        s.train + s.valid + s.test - written,
-        t.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
-/// Options of `dmcf vtk`.
-#[derive(clap::Args, Debug)]
-pub struct VtkArgs {
-    /// A `*.msgpack.zst` file.
-    pub file: PathBuf,
-    /// Output directory for `<name>_<frame>.vtp` (binary above 10,000 points) and the series
-    /// `<name>.pvd` with each frame's time, for ParaView.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Support radius of the density field, metres (default: twice the median particle spacing).
-    #[arg(long, value_parser = positive_f32, allow_hyphen_values = true)]
-    pub radius: Option<f32>,
-}
-
-pub fn vtk(args: &VtkArgs) -> Result<()> {
-    let frames = read(&args.file)?;
-    let stem = args
-        .file
-        .file_name()
-        .map(|n| n.to_string_lossy().trim_end_matches(".msgpack.zst").to_string())
-        .unwrap_or_else(|| "frame".into());
-    let dt = file_dt(&args.file, &frames);
-    let files = dmcf_data::vtk::write_vtp_series(&frames, &args.out, &stem, args.radius, dt)?;
-    let times = dt.map_or("frame numbers as times (no time step known)".to_string(), |dt| format!("{dt} s per frame"));
-    println!(
-        "{} frames written to {}; the series: {} ({times})",
-        files.len(),
-        args.out.display(),
-        args.out.join(format!("{stem}.pvd")).display()
-    );
     Ok(())
 }

@@ -11,7 +11,7 @@ use dmcf_core::Network;
 use dmcf_data::metrics::max_density_deviation;
 use serde::{Deserialize, Serialize};
 
-use crate::loss::frame_loss;
+use crate::train::loss::frame_loss;
 
 type P3 = [f32; 3];
 

@@ -7,7 +7,7 @@ use dmcf_core::simulator::Scene;
 use dmcf_data::generate::{generate, GenerateConfig};
 use dmcf_data::{read_frames, Frame};
 
-use crate::config::TrainConfig;
+use crate::train::config::TrainConfig;
 
 /// Generates `dataset` from `gen` unless its `split/` exists.
 pub fn ensure(dataset: &std::path::Path, gen: Option<&std::path::Path>, split: &str) -> Result<()> {

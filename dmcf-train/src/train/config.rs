@@ -150,7 +150,7 @@ pub struct TrainSection {
     /// (the default: the original code's, one frame behind after a full warm-up) or `after`
     /// (the frames the state has reached); see `unroll::WarmupTargets`.
     #[serde(default)]
-    pub warmup_targets: crate::unroll::WarmupTargets,
+    pub warmup_targets: crate::train::unroll::WarmupTargets,
     /// Warm-up stops early when the max-density error exceeds this and is rising.
     #[serde(default = "d_density")]
     pub max_density_error: f64,
@@ -271,8 +271,12 @@ fn d_split() -> String {
 
 impl TrainSection {
     /// The per-frame loss's `fac`, `s` and `γ`.
-    pub fn loss_terms(&self) -> crate::unroll::LossTerms {
-        crate::unroll::LossTerms { factor: self.loss_factor, neighbor_scale: self.neighbor_scale, gamma: self.gamma }
+    pub fn loss_terms(&self) -> crate::train::unroll::LossTerms {
+        crate::train::unroll::LossTerms {
+            factor: self.loss_factor,
+            neighbor_scale: self.neighbor_scale,
+            gamma: self.gamma,
+        }
     }
 }
 

@@ -14,10 +14,10 @@ use dmcf_data::compare::{compare, CompareOptions, MetricSet};
 use dmcf_data::Frame;
 use serde::Serialize;
 
-use crate::baseline::{manifest, sph_rollout};
-use crate::config::TrainConfig;
-use crate::dataset::{split_files, SceneData};
+use crate::eval::baseline::{manifest, sph_rollout};
 use crate::eval::{load_network, predict_timed, LevelStats};
+use crate::train::config::TrainConfig;
+use crate::train::dataset::{split_files, SceneData};
 
 /// Options of `dmcf bench`.
 #[derive(clap::Args, Debug)]
@@ -52,9 +52,8 @@ pub struct BenchArgs {
     /// Output directory (default `<train.out of the first config>/bench`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override a key of every config.
-    #[arg(long = "set")]
-    pub overrides: Vec<String>,
+    #[command(flatten)]
+    pub overrides: crate::arg_values::Overrides,
 }
 
 /// Shares of a network step's time (fractions of the whole step).
@@ -159,7 +158,7 @@ fn skip_variants(all: bool, drop: &[usize], hierarchical: bool) -> Vec<(String, 
 }
 
 /// `CONFIG` or `CONFIG=CHECKPOINT`.
-fn split_model(s: &str) -> (PathBuf, Option<PathBuf>) {
+pub fn split_model(s: &str) -> (PathBuf, Option<PathBuf>) {
     match s.split_once('=') {
         Some((c, k)) => (PathBuf::from(c), Some(PathBuf::from(k))),
         None => (PathBuf::from(s), None),
@@ -171,14 +170,14 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
     let models: Vec<(PathBuf, Option<PathBuf>)> = args.configs.iter().map(|s| split_model(s)).collect();
     let cfgs: Vec<TrainConfig> = models
         .iter()
-        .map(|(c, _)| TrainConfig::from_command_line(c, &args.overrides).map_err(Into::into))
+        .map(|(c, _)| TrainConfig::from_command_line(c, &args.overrides.set).map_err(Into::into))
         .collect::<Result<_>>()?;
     let first = &cfgs[0];
     let file = match &args.scene {
         Some(f) => f.clone(),
         None => {
             let (dataset, _) = first.eval_dataset().context("the first config has no [data] or [eval] dataset")?;
-            crate::dataset::ensure_eval_dataset(first)?;
+            crate::train::dataset::ensure_eval_dataset(first)?;
             split_files(&dataset, &first.eval.split)?.into_iter().next().context("the evaluation split is empty")?
         }
     };
@@ -322,40 +321,4 @@ pub fn csv(r: &BenchReport) -> String {
         );
     }
     s
-}
-
-/// `dmcf bench`.
-pub fn bench_cmd(args: &BenchArgs) -> Result<()> {
-    let report = bench(args)?;
-    let out = match &args.out {
-        Some(o) => o.clone(),
-        None => {
-            TrainConfig::from_command_line(&split_model(&args.configs[0]).0, &args.overrides)?.train.out.join("bench")
-        }
-    };
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let provenance = args
-        .configs
-        .iter()
-        .map(|c| {
-            let (config, checkpoint) = split_model(c);
-            let cfg = TrainConfig::from_command_line(&config, &args.overrides)?;
-            crate::provenance::Provenance::new(&cfg, checkpoint.as_deref(), None)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    crate::provenance::write_report(&out.join("bench.json"), &report, &provenance)?;
-    dmcf_data::io::write_atomic(&out.join("bench.csv"), csv(&report).as_bytes())?;
-    let points: Vec<crate::plot::ParetoPoint> = report
-        .rows
-        .iter()
-        .map(|r| crate::plot::ParetoPoint {
-            name: &r.name,
-            kind: &r.kind,
-            seconds_per_sim_second: r.seconds_per_sim_second,
-            mean_distance: r.mean_distance,
-        })
-        .collect();
-    crate::plot::pareto(&out.join("pareto.png"), &points)?;
-    println!("raw numbers: {}/bench.{{csv,json}}  plot: {}", out.display(), out.join("pareto.png").display());
-    Ok(())
 }

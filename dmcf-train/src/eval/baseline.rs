@@ -9,7 +9,7 @@ use dmcf_data::generate::Manifest;
 use dmcf_data::sph::{Solver, SolverConfig};
 use dmcf_data::Frame;
 
-use crate::dataset::SceneData;
+use crate::train::dataset::SceneData;
 
 /// Reads `dataset/manifest.json`.
 pub fn manifest(dataset: &Path) -> Result<Manifest> {

@@ -8,7 +8,7 @@ use dmcf_core::network::NetworkConfig;
 use dmcf_data::stability::{energy_budget, extent_along, kinetic_energy, median_spacing, total_mass, Walls};
 use dmcf_data::{Frame, Vec3};
 
-use crate::dataset::SceneData;
+use crate::train::dataset::SceneData;
 
 /// Float32 resolves `|x|` to about `|x| · 1.2e-7`: beyond this many spacings from the origin,
 /// that is more than a hundredth of a spacing.

@@ -1,5 +1,18 @@
 //! The `dmcf` command line.
 
+pub mod average;
+pub mod bench;
+pub mod compare;
+pub mod demo;
+pub mod eval;
+pub mod generate;
+pub mod inspect;
+pub mod linearise;
+pub mod rollout;
+pub mod stress;
+pub mod train;
+pub mod vtk;
+
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
@@ -26,61 +39,61 @@ pub struct Cli {
 pub enum Command {
     /// Run CConv + ASCC on a fluid block and show that the ASCC conserves momentum.
     #[command(after_help = "Examples:\n  dmcf demo --n 2000")]
-    Demo(crate::demo::DemoArgs),
+    Demo(demo::DemoArgs),
     /// Generate a dataset with the built-in SPH solver from a config (`configs/data/*.toml`).
     #[command(after_help = "Examples:\n  dmcf generate configs/data/column1d-quick.toml")]
-    Generate(crate::data_cmds::GenerateArgs),
+    Generate(generate::GenerateArgs),
     /// Summarise a dataset file or directory (frames, particles, fields, dt, bounding box).
     #[command(
         after_help = "Examples:\n  dmcf inspect data/column1d/test\n  dmcf inspect data/column1d/test/sim_0040_00.msgpack.zst --json -"
     )]
-    Inspect(crate::data_cmds::InspectArgs),
+    Inspect(inspect::InspectArgs),
     /// Export a dataset file's frames as VTK XML (`.vtp`) for ParaView.
     #[command(
         after_help = "Examples:\n  dmcf vtk runs/quickstart/rollout/sim_0000_00_pred.msgpack.zst --out runs/quickstart/vtk"
     )]
-    Vtk(crate::data_cmds::VtkArgs),
+    Vtk(vtk::VtkArgs),
     /// Compute every metric between a predicted and a ground-truth rollout file.
     #[command(
         after_help = "Examples:\n  dmcf compare pred.msgpack.zst data/column1d/test/sim_0040_00.msgpack.zst\n  dmcf compare pred.msgpack.zst truth.msgpack.zst --gravity=0,-9.81,0 --json report.json"
     )]
-    Compare(crate::data_cmds::CompareArgs),
+    Compare(compare::CompareArgs),
     /// Train a network from a config (`configs/*.toml`); generates the dataset when missing.
     #[command(
         after_help = "Examples:\n  dmcf train configs/quickstart.toml\n  dmcf train configs/column1d.toml --set train.steps=2000 --set train.out=runs/short\n  dmcf train configs/column1d.toml --resume"
     )]
-    Train(crate::train_cmds::TrainArgs),
+    Train(train::TrainArgs),
     /// Roll out the test split with a trained model and report every metric.
     #[command(
         after_help = "Examples:\n  dmcf eval configs/quickstart.toml\n  dmcf eval configs/column1d.toml --checkpoint runs/column1d/step5000.ckpt --json -\n  dmcf eval configs/column1d.toml --baseline sph"
     )]
-    Eval(crate::train_cmds::EvalArgs),
+    Eval(eval::EvalArgs),
     /// Roll out one scene file with a model; writes the frames as `*.msgpack.zst`.
     #[command(
         after_help = "Examples:\n  dmcf rollout configs/dmcf-liquid3d-pretrained.toml --scene scene.msgpack.zst --steps 200 --out out --vtk"
     )]
-    Rollout(crate::train_cmds::RolloutArgs),
+    Rollout(rollout::RolloutArgs),
     /// Stress-test a model's numerical stability (long rollouts, perturbations, extreme and
     /// adversarial scenes); exits non-zero when a case breaks its bound.
     #[command(
         after_help = "Examples:\n  dmcf stress configs/quickstart.toml\n  dmcf stress configs/column1d.toml --cases long,free-fall,weightless --frames 1000"
     )]
-    Stress(crate::stress::StressArgs),
+    Stress(crate::diagnostics::stress::StressArgs),
     /// Linear stability at rest: the model's rest state of a scene (Newton), the eigenvalues of
     /// its step's Jacobian there and the jitter the growing modes settle into; with
     /// `--max-amplitude`, exits non-zero when that jitter is larger.
     #[command(alias = "linearize")]
     #[command(after_help = "Examples:\n  dmcf linearise configs/column1d.toml --max-amplitude 0.1")]
-    Linearise(crate::linear::LineariseArgs),
+    Linearise(crate::diagnostics::linear::LineariseArgs),
     /// Run time against error: our SPH at several steps and each network, vs a fine SPH
     /// reference, on one scene; table, CSV/JSON and a Pareto plot.
     #[command(after_help = "Examples:\n  dmcf bench configs/quickstart.toml=runs/quickstart/best.ckpt --frames 200")]
-    Bench(crate::bench::BenchArgs),
+    Bench(crate::diagnostics::bench::BenchArgs),
     /// Average the parameters of several checkpoints of one model into one checkpoint.
     #[command(
         after_help = "Examples:\n  dmcf average configs/column1d.toml runs/column1d/step9000.ckpt runs/column1d/step10000.ckpt --out avg.ckpt"
     )]
-    Average(crate::average::AverageArgs),
+    Average(average::AverageArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -91,18 +104,18 @@ pub fn main() -> Result<()> {
         crate::interrupt::install();
     }
     match cli.command {
-        Command::Demo(args) => crate::demo::run(&args),
-        Command::Generate(args) => crate::data_cmds::generate(&args),
-        Command::Inspect(args) => crate::data_cmds::inspect(&args),
-        Command::Compare(args) => crate::data_cmds::compare_cmd(&args),
-        Command::Vtk(args) => crate::data_cmds::vtk(&args),
-        Command::Train(args) => crate::train_cmds::train(&args),
-        Command::Eval(args) => crate::train_cmds::eval(&args),
-        Command::Rollout(args) => crate::train_cmds::rollout(&args),
-        Command::Stress(args) => crate::stress::stress_cmd(&args),
-        Command::Linearise(args) => crate::linear::linearise_cmd(&args),
-        Command::Bench(args) => crate::bench::bench_cmd(&args),
-        Command::Average(args) => crate::average::average_cmd(&args),
+        Command::Demo(args) => demo::run(&args),
+        Command::Generate(args) => generate::run(&args),
+        Command::Inspect(args) => inspect::run(&args),
+        Command::Compare(args) => compare::run(&args),
+        Command::Vtk(args) => vtk::run(&args),
+        Command::Train(args) => train::run(&args),
+        Command::Eval(args) => eval::run(&args),
+        Command::Rollout(args) => rollout::run(&args),
+        Command::Stress(args) => stress::run(&args),
+        Command::Linearise(args) => linearise::run(&args),
+        Command::Bench(args) => bench::run(&args),
+        Command::Average(args) => average::run(&args),
     }
 }
 

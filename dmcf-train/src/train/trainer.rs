@@ -23,11 +23,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::checkpoint::{self, CheckpointMeta};
-use crate::config::TrainConfig;
-use crate::dataset::{read_split, SceneData};
-use crate::schedule::{learning_rate, warmup_max, window};
-use crate::unroll::{unroll, UnrollSettings};
+use crate::train::checkpoint::{self, CheckpointMeta};
+use crate::train::config::TrainConfig;
+use crate::train::dataset::{read_split, SceneData};
+use crate::train::schedule::{learning_rate, warmup_max, window};
+use crate::train::unroll::{unroll, UnrollSettings};
 use dmcf_core::device::BackendKind;
 
 type P3 = [f32; 3];
@@ -568,7 +568,7 @@ fn log_records_up_to(text: &str, step: usize) -> std::result::Result<String, (us
 
 /// The rotation of one training scene that `[train]` asks for (`rotate`, `rotate_any`,
 /// `rotate_cube`; none: the identity, drawing nothing).
-fn draw_rotation(t: &crate::config::TrainSection, rng: &mut impl Rng) -> Rotation {
+fn draw_rotation(t: &crate::train::config::TrainSection, rng: &mut impl Rng) -> Rotation {
     if t.rotate_any {
         random_rotation(rng)
     } else if t.rotate_cube {
@@ -778,9 +778,9 @@ mod tests {
     /// over 200 draws), `rotate_any` one that sends gravity off the axes.
     #[test]
     fn each_rotation_key_draws_its_kind_of_rotation() {
-        let section = |text: &str| toml::from_str::<crate::config::TrainSection>(text).unwrap();
+        let section = |text: &str| toml::from_str::<crate::train::config::TrainSection>(text).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let draws = |t: &crate::config::TrainSection, rng: &mut ChaCha8Rng| {
+        let draws = |t: &crate::train::config::TrainSection, rng: &mut ChaCha8Rng| {
             (0..200).map(|_| draw_rotation(t, rng).apply(&[0.0, -1.0, 0.0])).collect::<Vec<_>>()
         };
         assert!(draws(&section(""), &mut rng).iter().all(|g| *g == [0.0, -1.0, 0.0]));
@@ -806,7 +806,7 @@ mod tests {
         let write = |model: &str| {
             std::fs::write(&p, format!("[data]\ndataset = 'ds'\n[model]\n{model}\n[train]\nrotate_any = true\n"))
                 .unwrap();
-            crate::config::TrainConfig::from_file(&p, &[])
+            crate::train::config::TrainConfig::from_file(&p, &[])
         };
         let e = write("preset = 'liquid3d'\nrotation_normalisation = true").unwrap_err().to_string();
         assert!(e.contains("train.rotate_any") && e.contains("rotation_normalisation") && e.contains("c.toml"), "{e}");
@@ -820,7 +820,7 @@ mod tests {
              [train]\nrotate_any = true\nrotate_cube = true\n",
         )
         .unwrap();
-        let e = crate::config::TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
+        let e = crate::train::config::TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
         assert!(e.contains("rotate_any") && e.contains("rotate_cube") && e.contains("choose one"), "{e}");
     }
 }

@@ -22,19 +22,18 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 
-use crate::config::TrainConfig;
-use crate::dataset::{split_files, SceneData};
 use crate::eval::load_network;
-use crate::picture::{trajectories, PRED, TRUTH, WALL};
+use crate::eval::picture::{trajectories, PRED, TRUTH, WALL};
+use crate::train::config::TrainConfig;
+use crate::train::dataset::{split_files, SceneData};
 
 /// Options of `dmcf stress`.
 #[derive(clap::Args, Debug)]
 pub struct StressArgs {
     /// Training config (`configs/*.toml`): the model, its data and where its run lives.
     pub config: PathBuf,
-    /// Checkpoint (default: the config's [weights], or the run's best.ckpt).
-    #[arg(long)]
-    pub checkpoint: Option<PathBuf>,
+    #[command(flatten)]
+    pub checkpoint: crate::arg_values::CheckpointArg,
     /// Base scene (default: the first scene of the evaluation split).
     #[arg(long)]
     pub scene: Option<PathBuf>,
@@ -58,10 +57,8 @@ pub struct StressArgs {
     /// `<train.out>/stress/`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override a config key: `--set section.key=value` (TOML value; repeatable; a relative
-    /// path is from the current directory).
-    #[arg(long = "set")]
-    pub overrides: Vec<String>,
+    #[command(flatten)]
+    pub overrides: crate::arg_values::Overrides,
     /// Stress a baseline instead of the network: `sph` = our reference solver (its scene
     /// settings from the dataset's manifest) with sub-steps of at most `--sph-dt` (default: the
     /// ground truth's own), to check that the bounds hold for the physics itself.
@@ -101,7 +98,7 @@ impl Model<'_> {
             Model::Sph { solver, frame_dt } => {
                 let mut cfg = solver.clone();
                 cfg.gravity = scene.gravity.map(|g| g as f64);
-                crate::baseline::sph_frames(cfg, pos, vel, &scene.boundary, *frame_dt, frames, each)
+                crate::eval::baseline::sph_frames(cfg, pos, vel, &scene.boundary, *frame_dt, frames, each)
             }
         }
     }
@@ -144,7 +141,7 @@ pub fn load_model(
         Some("sph") => {
             let dataset =
                 scene_file.parent().and_then(Path::parent).context("the scene is not in <dataset>/<split>/")?;
-            let m = crate::baseline::manifest(dataset)?;
+            let m = crate::eval::baseline::manifest(dataset)?;
             let init = m.config.family.scene(m.seed, 0);
             let mut solver = init.solver.clone();
             if let Some(dt) = sph_dt {
@@ -163,7 +160,7 @@ pub fn base_scene_file(cfg: &TrainConfig, scene: Option<&Path>) -> Result<PathBu
         return Ok(f.to_path_buf());
     }
     let (dataset, _) = cfg.eval_dataset().context("the config has no [data] or [eval] dataset")?;
-    crate::dataset::ensure_eval_dataset(cfg)?;
+    crate::train::dataset::ensure_eval_dataset(cfg)?;
     split_files(&dataset, &cfg.eval.split)?
         .into_iter()
         .next()
@@ -592,7 +589,7 @@ fn run_case(
             let t = rep.frames_done as f64 * base.dt() as f64;
             let title = format!("{name}: frame {}, t = {t:.3} s", rep.frames_done);
             let layers = [(wall, WALL, "walls"), (start, TRUTH, "start"), (&last[..], PRED, "last frame")];
-            let _ = crate::picture::picture(png, &[wall, start], &layers, 512, &title);
+            let _ = crate::eval::picture::picture(png, &[wall, start], &layers, 512, &title);
         }
     }
     rep
@@ -676,34 +673,4 @@ fn print_case(r: &CaseReport) {
     for f in &r.failures {
         println!("{:<16} └ bound broken: {f}", "");
     }
-}
-
-/// `dmcf stress`.
-pub fn stress_cmd(args: &StressArgs) -> Result<()> {
-    let cfg = TrainConfig::from_command_line(&args.config, &args.overrides)?;
-    let file = base_scene_file(&cfg, args.scene.as_deref())?;
-    let scene = SceneData::read(&file, cfg.model.gravity)?;
-    let (loaded, what) = load_model(&cfg, &file, args.checkpoint.as_deref(), args.baseline.as_deref(), args.sph_dt)?;
-    let default_out = if args.baseline.is_some() { "stress-sph" } else { "stress" };
-    let model = loaded.model();
-    let out = args.out.clone().unwrap_or_else(|| cfg.train.out.join(default_out));
-    println!("stress suite of {what} on {} (pictures in {})", file.display(), out.display());
-    let report = stress(&model, &cfg, &scene, args, &out)?;
-    let b = &report.bounds;
-    println!(
-        "bounds: escaped + tunnelled ≤ {}, max-density error (last 10 %) ≤ {}, KE ≤ {}× budget, momentum drift ≤ {:.0e} (no walls)",
-        b.escaped_or_tunnelled, b.density_tail, b.energy_ratio, b.momentum_drift
-    );
-    let json = args.json.clone().unwrap_or_else(|| cfg.train.out.join("stress.json"));
-    if let Some(dir) = json.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let p = crate::provenance::Provenance::new(&cfg, args.checkpoint.as_deref(), args.baseline.as_deref())?;
-    crate::provenance::write_report(&json, &report, &p)?;
-    println!("report: {}", json.display());
-    let failed: Vec<&str> = report.cases.iter().filter(|c| !c.passed()).map(|c| c.case.as_str()).collect();
-    if !failed.is_empty() {
-        bail!("{} of {} cases broke a bound: {}", failed.len(), report.cases.len(), failed.join(", "));
-    }
-    Ok(())
 }

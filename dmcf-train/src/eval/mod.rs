@@ -1,6 +1,11 @@
 //! `dmcf eval` (rollouts on the test split with every metric) and `dmcf rollout` (one scene,
 //! frames written in the original format).
 
+pub mod baseline;
+pub mod picture;
+pub mod plot;
+pub mod rollout_checks;
+
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -13,10 +18,10 @@ use dmcf_data::metrics::{mean_distance, rmse};
 use dmcf_data::{write_frames, Frame};
 use serde::Serialize;
 
-use crate::checkpoint;
-use crate::config::{TrainConfig, WeightsFormat};
-use crate::dataset::{read_split, SceneData};
-use crate::picture::{picture, PRED, TRUTH, WALL};
+use crate::eval::picture::{picture, PRED, TRUTH, WALL};
+use crate::train::checkpoint;
+use crate::train::config::{TrainConfig, WeightsFormat};
+use crate::train::dataset::{read_split, SceneData};
 
 /// The inference device of `[train] backend` (an error naming the config when that backend
 /// is not compiled in).
@@ -71,7 +76,7 @@ pub fn predict_timed(net: &Network, sd: &SceneData, steps: usize) -> Result<(Vec
             levels.first_counts = out.level_counts.clone();
         }
         levels.mean_used += out.levels_used as f64 / steps.max(1) as f64;
-        frames.push(crate::rollout_checks::frame_from(f0, k, p, v));
+        frames.push(crate::eval::rollout_checks::frame_from(f0, k, p, v));
     })
     .with_context(|| format!("rollout of {}", sd.file.display()))?;
     Ok((frames, times, levels))
@@ -260,12 +265,12 @@ pub fn rollout_scene(
     png: bool,
 ) -> Result<PathBuf> {
     let sd = SceneData::read(scene, cfg.model.gravity)?;
-    for w in crate::rollout_checks::check_scene(&cfg.model, &sd).map_err(anyhow::Error::msg)? {
+    for w in crate::eval::rollout_checks::check_scene(&cfg.model, &sd).map_err(anyhow::Error::msg)? {
         eprintln!("warning: {w}");
     }
     let f0 = &sd.frames[0];
     let mut pred = vec![f0.clone()];
-    let mut watch = crate::rollout_checks::Watch::new(&cfg.model, &sd);
+    let mut watch = crate::eval::rollout_checks::Watch::new(&cfg.model, &sd);
     let bar = dmcf_data::progress::Progress::new(
         "rollout",
         "steps",
@@ -277,7 +282,7 @@ pub fn rollout_scene(
     let t0 = std::time::Instant::now();
     let result =
         dmcf_core::simulator::rollout_while(net, &sd.scene, &f0.pos, &f0.vel, steps, &net.device(), |k, p, v, _| {
-            pred.push(crate::rollout_checks::frame_from(f0, k, p, v));
+            pred.push(crate::eval::rollout_checks::frame_from(f0, k, p, v));
             watch.frame(k, p, v);
             bar.inc(1);
             !crate::interrupt::requested()

@@ -113,7 +113,7 @@ pub fn picture(
 ) -> Result<()> {
     let bare: Vec<(&[P3], [u8; 3])> = layers.iter().map(|(p, c, _)| (*p, *c)).collect();
     let (data, frame, outside) = render(frame_on, &bare, size);
-    if !crate::plot::font() {
+    if !crate::eval::plot::font() {
         return save(&data, path);
     }
     let [left, top, right, bottom] = MARGIN;
@@ -311,7 +311,7 @@ mod tests {
     /// legend swatch of every layer's colour (and of the edge marks when a point escaped).
     #[test]
     fn pictures_have_axes_a_title_and_a_legend() {
-        if !crate::plot::font() {
+        if !crate::eval::plot::font() {
             eprintln!("no TrueType font: the bare picture is written (tested above)");
             return;
         }

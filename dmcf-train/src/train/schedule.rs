@@ -2,8 +2,8 @@
 //! rate, rollout length T with the blending of a newly added frame, and maximum warm-up (the
 //! frames each unrolled step is compared with: `unroll`).
 
-pub use crate::config::BlendRule;
-use crate::config::TrainSection;
+pub use crate::train::config::BlendRule;
+use crate::train::config::TrainSection;
 
 /// Number of `bounds` at or below `step`.
 fn stage(bounds: &[usize], step: usize) -> usize {
