@@ -105,7 +105,9 @@ impl GenerateConfig {
             });
         }
         let mut cfg = GenerateConfig { dataset: raw.dataset, family: families.remove(0) };
-        cfg.family.validate().map_err(|message| GenerateError::Config { file: path.to_path_buf(), message })?;
+        cfg.family
+            .validate()
+            .map_err(|e| GenerateError::Config { file: path.to_path_buf(), message: e.to_string() })?;
         if cfg.dataset.out.is_relative() {
             cfg.dataset.out = crate::io::normalize(&path.parent().unwrap_or(Path::new(".")).join(&cfg.dataset.out));
         }

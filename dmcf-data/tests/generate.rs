@@ -67,6 +67,7 @@ fn config_errors_name_key_and_file() {
         ("[liquid3d]\nbox_size = [1.0, 0.0, 1.0]\n", "liquid3d", "box_size[1]"),
         ("[column1d]\nspacing = -0.005\n", "column1d", "spacing"),
         ("[block3d]\nparticles = 0\n", "block3d", "particles"),
+        ("[block3d]\nparticle_radius = 0.02\n", "block3d", "particles"),
     ] {
         let text = format!("[dataset]\nout = \"x\"\nframes = 2\nsplits = {{ test = 1 }}\n{section}");
         let msg = GenerateConfig::from_file(&write_config(dir.path(), &text)).unwrap_err().to_string();
