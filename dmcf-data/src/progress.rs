@@ -19,6 +19,8 @@ pub fn plain_interval() -> Duration {
 pub struct Progress {
     bar: Option<ProgressBar>,
     plain: Option<Mutex<Plain>>,
+    /// The first `set_position` is where the job starts: the bar's rate restarts there.
+    started: std::sync::Once,
 }
 
 struct Plain {
@@ -26,6 +28,8 @@ struct Plain {
     unit: String,
     len: u64,
     pos: u64,
+    /// Where this run started (a resumed job part of the way): the rate counts from here.
+    base: Option<u64>,
     msg: String,
     start: Instant,
     last: Option<Instant>,
@@ -37,11 +41,8 @@ impl Plain {
     fn line(&mut self) {
         let elapsed = self.start.elapsed().as_secs_f64();
         let pct = if self.len > 0 { 100.0 * self.pos as f64 / self.len as f64 } else { 100.0 };
-        let eta = if self.pos > 0 && self.pos < self.len {
-            format!(", ETA {}", clock(elapsed / self.pos as f64 * (self.len - self.pos) as f64))
-        } else {
-            String::new()
-        };
+        let eta = eta(elapsed, self.base.unwrap_or(0), self.pos, self.len)
+            .map_or(String::new(), |t| format!(", ETA {}", clock(t)));
         let msg = if self.msg.is_empty() { String::new() } else { format!("; {}", self.msg) };
         let _ = writeln!(
             self.out,
@@ -63,6 +64,14 @@ impl Plain {
     }
 }
 
+/// Seconds left at `pos` of `len`, `elapsed` seconds after starting at `base`: the rate of this
+/// run only, so a resumed job does not count the steps it inherited. `None` before any progress
+/// and when done.
+fn eta(elapsed: f64, base: u64, pos: u64, len: u64) -> Option<f64> {
+    let done = pos.saturating_sub(base);
+    (done > 0 && pos < len).then(|| elapsed / done as f64 * (len - pos) as f64)
+}
+
 /// `1 h 02 min`, `3 min 05 s`, `12 s`.
 fn clock(seconds: f64) -> String {
     let s = seconds.max(0.0).round() as u64;
@@ -78,12 +87,12 @@ impl Progress {
     /// terminal, plain lines on standard error otherwise; nothing when `show` is false.
     pub fn new(what: &str, unit: &str, len: u64, show: bool, template: &str) -> Self {
         if !show {
-            return Progress { bar: None, plain: None };
+            return Progress { bar: None, plain: None, started: std::sync::Once::new() };
         }
         if std::io::stderr().is_terminal() {
             let bar = ProgressBar::new(len);
             bar.set_style(ProgressStyle::with_template(template).expect("valid template").progress_chars("=> "));
-            Progress { bar: Some(bar), plain: None }
+            Progress { bar: Some(bar), plain: None, started: std::sync::Once::new() }
         } else {
             Self::plain(what, unit, len, plain_interval(), Box::new(std::io::stderr()))
         }
@@ -96,13 +105,14 @@ impl Progress {
             unit: unit.into(),
             len,
             pos: 0,
+            base: None,
             msg: String::new(),
             start: Instant::now(),
             last: None,
             every,
             out,
         };
-        Progress { bar: None, plain: Some(Mutex::new(plain)) }
+        Progress { bar: None, plain: Some(Mutex::new(plain)), started: std::sync::Once::new() }
     }
 
     fn with_plain(&self, f: impl FnOnce(&mut Plain)) {
@@ -115,9 +125,17 @@ impl Progress {
     pub fn set_position(&self, pos: u64) {
         if let Some(b) = &self.bar {
             b.set_position(pos);
+            self.started.call_once(|| {
+                b.reset_eta();
+                b.reset_elapsed();
+            });
         }
         self.with_plain(|p| {
             p.pos = pos;
+            if p.base.is_none() {
+                p.base = Some(pos);
+                p.start = Instant::now();
+            }
             p.maybe_line();
         });
     }
@@ -175,6 +193,16 @@ mod tests {
         fn flush(&mut self) -> std::io::Result<()> {
             Ok(())
         }
+    }
+
+    #[test]
+    fn the_eta_counts_only_this_runs_progress() {
+        // A run resumed at step 7013 of 15000 that did 45 steps in 30 s: 7942 left at 1.5 per s.
+        let t = eta(30.0, 7013, 7058, 15000).unwrap();
+        assert!((t - 30.0 / 45.0 * 7942.0).abs() < 1e-9, "{t}");
+        assert_eq!(eta(10.0, 0, 5, 10), Some(10.0));
+        assert_eq!(eta(10.0, 7013, 7013, 15000), None, "no progress yet");
+        assert_eq!(eta(10.0, 0, 10, 10), None, "done");
     }
 
     #[test]
