@@ -128,8 +128,8 @@ fn assert_same_schedule_shape(a: &TrainSection, b: &TrainSection, what: &str) {
     assert_eq!(frac(&a.warmup_bounds, a.steps), frac(&b.warmup_bounds, b.steps), "{what}");
     assert_eq!((&a.windows, &a.warmup_max), (&b.windows, &b.warmup_max), "{what}");
     assert_eq!(
-        (a.lr, a.loss_factor, a.neighbor_scale, a.max_density_error, a.jitter, a.rotate),
-        (b.lr, b.loss_factor, b.neighbor_scale, b.max_density_error, b.jitter, b.rotate),
+        (a.lr, a.loss_factor, a.neighbor_scale, a.max_density_error, a.jitter, a.rotation),
+        (b.lr, b.loss_factor, b.neighbor_scale, b.max_density_error, b.jitter, b.rotation),
         "{what}"
     );
 }

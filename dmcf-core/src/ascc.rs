@@ -182,7 +182,7 @@ pub fn ascc(features: Tensor<2>, kernel: Tensor<5>, stencil: &DeviceStencil) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::stencil::IndexMode;
+    use crate::conv::IndexMode;
     use crate::neighbors::{fixed_radius_search, Point};
     use crate::testing::*;
     use burn::tensor::DType;

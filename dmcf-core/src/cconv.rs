@@ -201,7 +201,7 @@ pub fn cconv(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::stencil::IndexMode;
+    use crate::conv::IndexMode;
     use crate::neighbors::{fixed_radius_search, Point};
     use crate::testing::*;
     use burn::tensor::DType;

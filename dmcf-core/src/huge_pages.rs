@@ -2,8 +2,8 @@
 //!
 //! A 100k-particle step fills neighbour lists of ~100 M edges per level (about 2 GB each) and
 //! transposed-kernel products of up to 1 GB. These are fresh allocations, so every 4 KiB page
-//! is faulted in by the kernel on first touch: page faults were 17 % of the step's samples in
-//! `perf`. Marking such a buffer `MADV_HUGEPAGE` before it is first touched lets the kernel
+//! is faulted in by the kernel on first touch (their share of a step: docs/performance.md,
+//! *Why the code is shaped so*). Marking such a buffer `MADV_HUGEPAGE` before it is first touched lets the kernel
 //! back it with 2 MiB pages, one fault per 512 small ones (the machines here run THP in
 //! `madvise` mode, so nothing gets huge pages unless asked). The advice changes no contents and
 //! is only a hint; elsewhere than Linux it does nothing.

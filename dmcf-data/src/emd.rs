@@ -72,8 +72,8 @@ pub fn linear_assignment(n: usize, c: impl Fn(usize, usize) -> f64) -> Assignmen
 
     // Augmenting row reduction, twice. Each step keeps every assigned row on a column of
     // minimum reduced cost, so it may stop at any point. It is capped at ~N steps of O(N) each:
-    // past that, the shortest-path phase finishes the remaining rows faster (measured on
-    // N = 5000: 0.3–1.0 s with the cap at N, 2–3.7 s at 64 N), and the cap also guards against
+    // past that, the shortest-path phase finishes the remaining rows faster (docs/performance.md,
+    // *Why the code is shaped so*), and the cap also guards against
     // the cycling that float ties can cause.
     let mut budget = n + 1024;
     for _ in 0..2 {

@@ -1,24 +1,29 @@
 //! The convolution data path below the layers: neighbour CSR → taps → accumulate → GEMM.
 //!
 //! - [`layout`]: what a tap computes and how taps move channels (depends on nothing here);
-//! - [`stencil`]: a neighbour list under one filter, host-side ([`Stencil`]) and on a device
-//!   ([`DeviceStencil`]), and the generic tensor-op path that runs on every backend;
-//! - [`kernel`]: the fused host kernel's numerics (taps edge by edge, im2col rows, GEMMs);
-//! - [`fused`]: that kernel as a Burn backend extension with its autodiff `Backward`.
+//! - [`stencil`]: a neighbour list under one filter, host-side only ([`Stencil`]);
+//! - [`device_stencil`]: a stencil made ready for one device ([`DeviceStencil`], [`IndexMode`]);
+//! - [`generic`]: the tensor-op path that runs and differentiates on every backend;
+//! - [`fused`]: the fused host kernel as a Burn backend extension, in the shape of Burn's
+//!   custom-kernel example: `mod.rs` (the extension trait and its entry point), `host` (the op
+//!   on the CPU backends' tensors), `backward` (its autodiff rule), `kernel` (the numerics:
+//!   taps edge by edge, im2col rows) and `gemm` (the dense part).
 //!
 //! This file is the one place that knows both paths: [`conv_taps`] and [`ascc_taps`] check the
 //! shapes and send the work to the fused kernel on the host CPU backends
 //! ([`IndexMode::Fused`]) and to the generic path everywhere else. Nothing below it imports it.
 
+pub mod device_stencil;
 pub mod fused;
-pub mod kernel;
+pub mod generic;
 pub mod layout;
 pub mod stencil;
 
 use burn::tensor::Tensor;
 
+pub use device_stencil::{DeviceStencil, IndexMode};
 pub use layout::{layout_for, ConvKind, TapLayout};
-pub use stencil::{DeviceStencil, IndexMode, Stencil};
+pub use stencil::Stencil;
 
 /// The tap-weighted convolution without bias or normalisation:
 /// `out_i = Σ_{taps (i, j, k, w)} w · W[k]ᵀ f_j`.
@@ -43,7 +48,7 @@ pub fn conv_taps(features: Tensor<2>, kernel: Tensor<3>, stencil: &DeviceStencil
     if stencil.index_mode == IndexMode::Fused {
         return fused::conv(features, kernel, stencil.host().clone(), ConvKind::Plain);
     }
-    stencil::generic_conv_taps(features, kernel, stencil)
+    generic::generic_conv_taps(features, kernel, stencil)
 }
 
 /// The ASCC's pair sum on one point set: `out_i = Σ_{taps (i, j, k, w)} w · G[k]ᵀ (f_i + f_j)`

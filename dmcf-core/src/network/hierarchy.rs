@@ -15,7 +15,7 @@ use burn::tensor::activation::relu;
 
 use crate::ascc::{Ascc, AsccConfig};
 use crate::cconv::{CConv, CConvConfig};
-use crate::conv::stencil::int_tensor;
+use crate::conv::device_stencil::int_tensor;
 use crate::graph::StepGraph;
 use crate::network::config::{NetworkConfig, Variant};
 use crate::network::dlf::bias_rows;
@@ -232,7 +232,8 @@ impl HierNet {
             let rows: Vec<u32> = (0..n_all).filter(|&i| i < n || reached[i] > 0).map(|i| i as u32).collect();
             // Only where it drops a quarter of level 0 or more: the cut lists are copies of
             // the kept rows' edges (memory and a copy pass), worth it when the far rows'
-            // convolutions they replace are a real share (a 100k block in its box keeps 92 %).
+            // convolutions they replace are a real share (a large block in its box keeps nearly
+            // all of level 0).
             (4 * rows.len() <= 3 * n_all).then(|| {
                 let idx = int_tensor(&rows, &device);
                 (graph.add_subset(levels[0], rows), idx)

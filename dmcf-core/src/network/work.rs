@@ -4,7 +4,7 @@
 
 use crate::ascc::AsccConfig;
 use crate::cconv::CConvConfig;
-use crate::conv::stencil::DeviceStencil;
+use crate::conv::DeviceStencil;
 
 /// Work of the convolutions of one step (denses, activations and the search not counted).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

@@ -111,6 +111,25 @@ pub enum BlendRule {
     Dmcf,
 }
 
+/// The random rotation of each training scene (`[train] rotation`), an augmentation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SceneRotation {
+    /// Not rotated.
+    #[default]
+    None,
+    /// About the gravity axis by a uniform angle (the paper's 3D augmentation).
+    GravityAxis,
+    /// The whole scene (fluid, boundary, normals and gravity), uniformly over all 3D rotations:
+    /// every wall of the box meets gravity, not just the floor. Only in 3D and with `[model]
+    /// rotation_normalisation = false` (the normalisation would undo it).
+    Any,
+    /// The whole scene, by one of the 24 rotations that map the coordinate axes onto themselves
+    /// (the cube's): an axis-aligned box stays axis-aligned and each of its walls faces every
+    /// direction the floor does. The same conditions as `Any`.
+    Cube,
+}
+
 /// `[train]`: docs/method.md §6 (defaults: the 1D column's settings).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -166,20 +185,10 @@ pub struct TrainSection {
     /// σ of the Gaussian jitter on input positions, metres.
     #[serde(default = "d_jitter")]
     pub jitter: f32,
-    /// Random rotation about the gravity axis (3D augmentation).
+    /// How each training scene is rotated: `"none"`, `"gravity_axis"` (the paper's 3D
+    /// augmentation), `"any"` or `"cube"` ([`SceneRotation`]).
     #[serde(default)]
-    pub rotate: bool,
-    /// Random rotation of the whole scene (fluid, boundary, normals and gravity), uniform over
-    /// all 3D rotations: every wall of the box meets gravity, not just the floor. Only with
-    /// `[model] rotation_normalisation = false` (the normalisation would undo it) and in 3D;
-    /// one of `rotate`, `rotate_any`, `rotate_cube` at most.
-    #[serde(default)]
-    pub rotate_any: bool,
-    /// Random rotation of the whole scene among the 24 that map the coordinate axes onto
-    /// themselves (the cube's): an axis-aligned box stays axis-aligned and each of its walls
-    /// faces every direction the floor does. Same conditions as `rotate_any`.
-    #[serde(default)]
-    pub rotate_cube: bool,
+    pub rotation: SceneRotation,
     /// Seed of everything random in training.
     #[serde(default)]
     pub seed: u64,
@@ -490,22 +499,16 @@ impl TrainConfig {
                 return Err(format!("{key}: must be zero or positive and finite, got {v}"));
             }
         }
-        let chosen: Vec<&str> = [("rotate", t.rotate), ("rotate_any", t.rotate_any), ("rotate_cube", t.rotate_cube)]
-            .into_iter()
-            .filter_map(|(k, on)| on.then_some(k))
-            .collect();
-        if chosen.len() > 1 {
-            return Err(format!("train.{}: choose one rotation of the training scenes", chosen.join(" / train.")));
-        }
-        for key in chosen.iter().filter(|k| **k != "rotate") {
+        if let r @ (SceneRotation::Any | SceneRotation::Cube) = t.rotation {
+            let key = format!("train.rotation = {:?}", format!("{r:?}").to_lowercase());
             if self.model.rotation_normalisation {
                 return Err(format!(
-                    "train.{key}: needs [model] rotation_normalisation = false, \
+                    "{key}: needs [model] rotation_normalisation = false, \
                      which would rotate every scene back to gravity along -y"
                 ));
             }
             if self.model.active_axes().len() != 3 {
-                return Err(format!("train.{key}: only for 3D models (it turns the scene out of its plane)"));
+                return Err(format!("{key}: only for 3D models (it turns the scene out of its plane)"));
             }
         }
         Ok(())

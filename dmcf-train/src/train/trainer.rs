@@ -51,7 +51,7 @@ struct SamplePlan {
     warmup: usize,
     /// Start frame.
     start: usize,
-    /// Rotation of the scene (`rotate`: about y; `rotate_any`: any; `rotate_cube`: one of the
+    /// Rotation of the scene (`[train] rotation`: about y, any, or one of the
     /// cube's 24; else the identity).
     rotation: Rotation,
     /// Jitter draws, one per particle and active axis (empty: no jitter), metres.
@@ -566,17 +566,15 @@ fn log_records_up_to(text: &str, step: usize) -> std::result::Result<String, (us
     Ok(kept)
 }
 
-/// The rotation of one training scene that `[train]` asks for (`rotate`, `rotate_any`,
-/// `rotate_cube`; none: the identity, drawing nothing).
+/// The rotation of one training scene that `[train] rotation` asks for (none: the identity,
+/// drawing nothing).
 fn draw_rotation(t: &crate::train::config::TrainSection, rng: &mut impl Rng) -> Rotation {
-    if t.rotate_any {
-        random_rotation(rng)
-    } else if t.rotate_cube {
-        cube_rotations()[rng.gen_range(0..24)]
-    } else if t.rotate {
-        rotation_about_y(rng.gen_range(0.0..std::f32::consts::TAU))
-    } else {
-        Rotation::IDENTITY
+    use crate::train::config::SceneRotation;
+    match t.rotation {
+        SceneRotation::Any => random_rotation(rng),
+        SceneRotation::Cube => cube_rotations()[rng.gen_range(0..24)],
+        SceneRotation::GravityAxis => rotation_about_y(rng.gen_range(0.0..std::f32::consts::TAU)),
+        SceneRotation::None => Rotation::IDENTITY,
     }
 }
 
@@ -773,9 +771,9 @@ mod tests {
         assert!(hits.values().all(|&n| n == 4), "{hits:?}");
     }
 
-    /// Each `[train]` rotation key gives its kind of rotation: none the identity, `rotate` one
-    /// that keeps y, `rotate_cube` one of the cube's (sending gravity to every axis direction
-    /// over 200 draws), `rotate_any` one that sends gravity off the axes.
+    /// Each `[train] rotation` gives its kind of rotation: none the identity, `gravity_axis` one
+    /// that keeps y, `cube` one of the cube's (sending gravity to every axis direction over 200
+    /// draws), `any` one that sends gravity off the axes.
     #[test]
     fn each_rotation_key_draws_its_kind_of_rotation() {
         let section = |text: &str| toml::from_str::<crate::train::config::TrainSection>(text).unwrap();
@@ -784,9 +782,9 @@ mod tests {
             (0..200).map(|_| draw_rotation(t, rng).apply(&[0.0, -1.0, 0.0])).collect::<Vec<_>>()
         };
         assert!(draws(&section(""), &mut rng).iter().all(|g| *g == [0.0, -1.0, 0.0]));
-        assert!(draws(&section("rotate = true"), &mut rng).iter().all(|g| (g[1] + 1.0).abs() < 1e-6));
+        assert!(draws(&section("rotation = 'gravity_axis'"), &mut rng).iter().all(|g| (g[1] + 1.0).abs() < 1e-6));
         let cube = cube_rotations();
-        let t = section("rotate_cube = true");
+        let t = section("rotation = 'cube'");
         let mut seen = std::collections::HashSet::new();
         for _ in 0..200 {
             let r = draw_rotation(&t, &mut rng);
@@ -795,32 +793,32 @@ mod tests {
         }
         assert_eq!(seen.len(), 6, "gravity along every axis direction: {seen:?}");
         let off_axis =
-            draws(&section("rotate_any = true"), &mut rng).iter().filter(|g| g.iter().all(|v| v.abs() < 0.9)).count();
+            draws(&section("rotation = 'any'"), &mut rng).iter().filter(|g| g.iter().all(|v| v.abs() < 0.9)).count();
         assert!(off_axis > 100, "{off_axis} of 200 off the axes");
     }
 
     #[test]
-    fn rotate_any_needs_3d_and_no_rotation_normalisation() {
+    fn rotation_any_needs_3d_and_no_rotation_normalisation() {
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("c.toml");
         let write = |model: &str| {
-            std::fs::write(&p, format!("[data]\ndataset = 'ds'\n[model]\n{model}\n[train]\nrotate_any = true\n"))
+            std::fs::write(&p, format!("[data]\ndataset = 'ds'\n[model]\n{model}\n[train]\nrotation = 'any'\n"))
                 .unwrap();
             crate::train::config::TrainConfig::from_file(&p, &[])
         };
         let e = write("preset = 'liquid3d'\nrotation_normalisation = true").unwrap_err().to_string();
-        assert!(e.contains("train.rotate_any") && e.contains("rotation_normalisation") && e.contains("c.toml"), "{e}");
+        assert!(
+            e.contains("train.rotation = \"any\"") && e.contains("rotation_normalisation") && e.contains("c.toml"),
+            "{e}"
+        );
         let e = write("preset = 'column1d'\nrotation_normalisation = false").unwrap_err().to_string();
-        assert!(e.contains("train.rotate_any") && e.contains("3D"), "{e}");
+        assert!(e.contains("train.rotation = \"any\"") && e.contains("3D"), "{e}");
         let c = write("preset = 'liquid3d'\nrotation_normalisation = false").unwrap();
-        assert!(c.train.rotate_any);
-        std::fs::write(
-            &p,
-            "[data]\ndataset = 'ds'\n[model]\npreset = 'liquid3d'\nrotation_normalisation = false\n\
-             [train]\nrotate_any = true\nrotate_cube = true\n",
-        )
-        .unwrap();
+        assert_eq!(c.train.rotation, crate::train::config::SceneRotation::Any);
+        // One key, one rotation: the booleans it replaced are unknown keys, named.
+        std::fs::write(&p, "[data]\ndataset = 'ds'\n[model]\npreset = 'liquid3d'\n[train]\nrotate_cube = true\n")
+            .unwrap();
         let e = crate::train::config::TrainConfig::from_file(&p, &[]).unwrap_err().to_string();
-        assert!(e.contains("rotate_any") && e.contains("rotate_cube") && e.contains("choose one"), "{e}");
+        assert!(e.contains("rotate_cube") && e.contains("c.toml"), "{e}");
     }
 }

@@ -24,201 +24,16 @@
 //!
 //! Generic over `f32` / `f64` ([`Real`]); GEMMs by `matrixmultiply`.
 
-use std::ops::{Add, AddAssign, Mul};
-
 use rayon::prelude::*;
 
-use super::layout::TapLayout;
-use super::stencil::Stencil;
+pub use super::gemm::Real;
+use super::gemm::{axpy, axpy_sum, give_scratch, matmul, take_scratch, zeroed_scratch, Mat};
+use crate::conv::layout::TapLayout;
+use crate::conv::stencil::Stencil;
 
 /// Elements of one im2col block (rows × K·Cin): 4 Mi (16 MiB of f32).
 pub const BLOCK_ELEMS: usize = 1 << 22;
-pub use super::layout::{ConvKind, TRANSPOSED_MAX_ELEMS};
-
-/// Float element types the kernel runs in.
-pub trait Real:
-    Copy + Default + PartialEq + Send + Sync + Add<Output = Self> + AddAssign + Mul<Output = Self> + 'static
-{
-    fn from_f32(w: f32) -> Self;
-    /// `C = A·B + beta·C` with matrixmultiply's strided layout.
-    ///
-    /// # Safety
-    /// The pointers and strides must address valid `m×k`, `k×n` and `m×n` matrices.
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn gemm_raw(
-        m: usize,
-        k: usize,
-        n: usize,
-        a: *const Self,
-        rsa: isize,
-        csa: isize,
-        b: *const Self,
-        rsb: isize,
-        csb: isize,
-        beta: Self,
-        c: *mut Self,
-        rsc: isize,
-        csc: isize,
-    );
-    /// Runs `f` on this thread's pool of scratch buffers of this type (see [`take_scratch`]).
-    fn scratch_pool<R>(f: impl FnOnce(&mut Vec<Vec<Self>>) -> R) -> R;
-}
-
-thread_local! {
-    static SCRATCH_F32: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
-    static SCRATCH_F64: std::cell::RefCell<Vec<Vec<f64>>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
-/// Largest scratch buffer kept for reuse, bytes (a chunked million-particle scene's products
-/// are larger and are freed, so they do not raise its peak memory).
-const SCRATCH_KEEP_BYTES: usize = 64 << 20;
-
-/// An empty buffer from this thread's pool (with the capacity of an earlier call's). The im2col
-/// blocks and transposed products of a layer are 10–100 MB; allocated fresh they come as zero
-/// pages the kernel faults in and clears on first touch, 12 % of a 10k network step.
-fn take_scratch<T: Real>() -> Vec<T> {
-    T::scratch_pool(|p| p.pop()).unwrap_or_default()
-}
-
-/// Returns a buffer from [`take_scratch`] to this thread's pool (at most 4 are kept).
-fn give_scratch<T: Real>(mut v: Vec<T>) {
-    if v.capacity() * std::mem::size_of::<T>() <= SCRATCH_KEEP_BYTES {
-        v.clear();
-        T::scratch_pool(|p| {
-            if p.len() < 4 {
-                p.push(v)
-            }
-        });
-    }
-}
-
-/// A zeroed scratch buffer of `len` values.
-fn zeroed_scratch<T: Real>(len: usize) -> Vec<T> {
-    let mut v = take_scratch();
-    // A product too large for the pool is a fresh allocation each call (see `huge_pages`).
-    crate::huge_pages::fill_fresh(&mut v, len, T::default());
-    v
-}
-
-impl Real for f32 {
-    #[inline]
-    fn from_f32(w: f32) -> Self {
-        w
-    }
-    unsafe fn gemm_raw(
-        m: usize,
-        k: usize,
-        n: usize,
-        a: *const f32,
-        rsa: isize,
-        csa: isize,
-        b: *const f32,
-        rsb: isize,
-        csb: isize,
-        beta: f32,
-        c: *mut f32,
-        rsc: isize,
-        csc: isize,
-    ) {
-        matrixmultiply::sgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
-    }
-    fn scratch_pool<R>(f: impl FnOnce(&mut Vec<Vec<Self>>) -> R) -> R {
-        SCRATCH_F32.with(|p| f(&mut p.borrow_mut()))
-    }
-}
-
-impl Real for f64 {
-    #[inline]
-    fn from_f32(w: f32) -> Self {
-        w as f64
-    }
-    unsafe fn gemm_raw(
-        m: usize,
-        k: usize,
-        n: usize,
-        a: *const f64,
-        rsa: isize,
-        csa: isize,
-        b: *const f64,
-        rsb: isize,
-        csb: isize,
-        beta: f64,
-        c: *mut f64,
-        rsc: isize,
-        csc: isize,
-    ) {
-        matrixmultiply::dgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
-    }
-    fn scratch_pool<R>(f: impl FnOnce(&mut Vec<Vec<Self>>) -> R) -> R {
-        SCRATCH_F64.with(|p| f(&mut p.borrow_mut()))
-    }
-}
-
-/// A row-major matrix view: `rows × cols`, optionally read transposed.
-#[derive(Clone, Copy)]
-struct Mat<'a, T> {
-    data: &'a [T],
-    /// Rows and columns of the stored (untransposed) matrix.
-    rows: usize,
-    cols: usize,
-    transposed: bool,
-}
-
-impl<'a, T> Mat<'a, T> {
-    fn new(data: &'a [T], rows: usize, cols: usize) -> Self {
-        assert!(data.len() >= rows * cols, "matrix {rows}×{cols} over {} elements", data.len());
-        Mat { data, rows, cols, transposed: false }
-    }
-    fn t(self) -> Self {
-        Mat { transposed: !self.transposed, ..self }
-    }
-    /// (rows, cols, row stride, col stride) as read.
-    fn view(&self) -> (usize, usize, isize, isize) {
-        if self.transposed {
-            (self.cols, self.rows, 1, self.cols as isize)
-        } else {
-            (self.rows, self.cols, self.cols as isize, 1)
-        }
-    }
-}
-
-/// `c = a·b` (or `c += a·b` with `accumulate`), `c` row-major `[rows(a), cols(b)]`.
-fn matmul<T: Real>(a: Mat<T>, b: Mat<T>, c: &mut [T], accumulate: bool) {
-    let (m, k, rsa, csa) = a.view();
-    let (kb, n, rsb, csb) = b.view();
-    assert_eq!(k, kb, "inner dimensions {k} and {kb} differ");
-    assert!(c.len() >= m * n, "output {m}×{n} over {} elements", c.len());
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        if !accumulate {
-            c[..m * n].fill(T::default());
-        }
-        return;
-    }
-    let beta = if accumulate { T::from_f32(1.0) } else { T::default() };
-    // SAFETY: the views were checked against their slices' lengths above.
-    unsafe {
-        T::gemm_raw(m, k, n, a.data.as_ptr(), rsa, csa, b.data.as_ptr(), rsb, csb, beta, c.as_mut_ptr(), n as isize, 1)
-    }
-}
-
-/// `dst += w · src`.
-#[inline(always)]
-fn axpy<T: Real>(dst: &mut [T], w: T, src: &[T]) {
-    for (d, &s) in dst.iter_mut().zip(src) {
-        *d += w * s;
-    }
-}
-
-/// `dst += w · (a + b)`.
-#[inline(always)]
-fn axpy_sum<T: Real>(dst: &mut [T], w: T, a: &[T], b: &[T]) {
-    for ((d, &x), &y) in dst.iter_mut().zip(a).zip(b) {
-        *d += w * (x + y);
-    }
-}
+pub use crate::conv::layout::{ConvKind, TRANSPOSED_MAX_ELEMS};
 
 /// Calls `$f::<T, C>(args)` with `C` the channel count `$c` for the common counts (loops over
 /// channels unrolled at compile time), `C = 0` (count at run time) otherwise.
@@ -276,7 +91,7 @@ macro_rules! run_row {
 /// The layout the fused kernel uses for `cin → cout` channels on `stencil`: transposed when
 /// it moves fewer channels per tap (`cout < cin`) and its `[M, K·Cout]` intermediate fits.
 pub fn layout(stencil: &Stencil, cin: usize, cout: usize) -> TapLayout {
-    super::layout::fused_layout(stencil.num_sources, stencil.kernel_volume, cin, cout)
+    crate::conv::layout::fused_layout(stencil.num_sources, stencil.kernel_volume, cin, cout)
 }
 
 /// Query rows per im2col block for `kc = K·Cin` columns.
