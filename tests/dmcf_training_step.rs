@@ -23,6 +23,7 @@
 
 mod common;
 
+use dmcf_core::Point;
 use std::path::Path;
 
 use burn::optim::GradientsParams;
@@ -33,8 +34,6 @@ use dmcf_core::simulator::Scene;
 use dmcf_train::train::config::TrainConfig;
 use dmcf_train::train::unroll::{unroll, UnrollSettings};
 use serde_json::Value;
-
-type P3 = [f32; 3];
 
 #[test]
 fn liquid3d_training_step_on_the_canyon_equals_the_original() {
@@ -71,7 +70,7 @@ fn num(v: &Value, what: &str) -> f64 {
 }
 
 /// Rows `k` of a `[K, N, 3]` tensor.
-fn frame(fx: &Fixture, name: &str, k: usize) -> Vec<P3> {
+fn frame(fx: &Fixture, name: &str, k: usize) -> Vec<Point> {
     let (shape, v) = fx.f32(name);
     let n = shape[1];
     v[k * n * 3..(k + 1) * n * 3].chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
@@ -277,7 +276,7 @@ fn training_step_equals_the_original(config: &str, case: &str) {
 }
 
 /// `x* = x + dt (v + dt g)`, in f64.
-fn advected(pos: &[P3], vel: &[P3], g: P3, dt: f32) -> Vec<[f64; 3]> {
+fn advected(pos: &[Point], vel: &[Point], g: Point, dt: f32) -> Vec<[f64; 3]> {
     let dt = dt as f64;
     pos.iter()
         .zip(vel)
@@ -302,6 +301,6 @@ fn near_radius(x: &[[f64; 3]], r: f32) -> std::collections::BTreeSet<usize> {
     near
 }
 
-fn dist(a: P3, b: P3) -> f64 {
+fn dist(a: Point, b: Point) -> f64 {
     (0..3).map(|k| (a[k] as f64 - b[k] as f64).powi(2)).sum::<f64>().sqrt()
 }

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::neighbors::Point;
 
 /// How a relative position inside the ball of radius R is mapped into the kernel's cube.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum CoordinateMapping {
     /// Volume-preserving ball → cylinder → cube mapping (used by DLF and DMCF).
@@ -25,7 +25,7 @@ pub enum CoordinateMapping {
 }
 
 /// How kernel values between cell centres are obtained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Interpolation {
     /// Trilinear, with filter coordinates clamped into the kernel.
@@ -38,7 +38,7 @@ pub enum Interpolation {
 }
 
 /// Importance of a neighbour as a function of `q = |d|² / R²`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Window {
     /// `clamp((1 − q)³, 0, 1)`: the CConv window of DLF/DMCF.

@@ -9,17 +9,48 @@ use burn::tensor::{DType, Device};
 
 use crate::ascc::AsccConfig;
 use crate::cconv::CConvConfig;
-use crate::filter::{FilterGeometry, Window};
+use crate::filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
 use rayon::prelude::*;
 
 use crate::conv::stencil::Chunks;
-use crate::conv::stencil::{DeviceStencil, Stencil};
+use crate::conv::{DeviceStencil, Stencil};
 use crate::neighbors::{
     check_inputs, flat_axes, offsets_of, split_runs, FinderKind, NeighborError, NeighborList, NeighborSearch, Point,
 };
 
 /// Key of a neighbour list: data set, query set, radius bits, ignore_query_point.
 type ListKey = (usize, usize, u32, bool);
+
+/// Key of a stencil: its neighbour list and everything that decides its taps (the geometry with
+/// its floats as bits, the window, and whether the taps are mirrored for an ASCC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct StencilKey {
+    list: ListKey,
+    kernel_size: [usize; 3],
+    extent: u32,
+    mapping: CoordinateMapping,
+    interpolation: Interpolation,
+    align_corners: bool,
+    offset: [u32; 3],
+    window: Window,
+    mirrored: bool,
+}
+
+impl StencilKey {
+    fn new(list: ListKey, g: &FilterGeometry, window: Window, mirrored: bool) -> Self {
+        StencilKey {
+            list,
+            kernel_size: g.kernel_size,
+            extent: g.extent.to_bits(),
+            mapping: g.mapping,
+            interpolation: g.interpolation,
+            align_corners: g.align_corners,
+            offset: g.offset.map(f32::to_bits),
+            window,
+            mirrored,
+        }
+    }
+}
 
 /// Time spent building the step's graph.
 #[derive(Debug, Clone, Copy, Default)]
@@ -33,7 +64,7 @@ pub struct StepGraph {
     sets: Vec<Arc<Vec<Point>>>,
     device: Device,
     lists: HashMap<ListKey, Arc<NeighborList>>,
-    stencils: HashMap<String, Arc<DeviceStencil>>,
+    stencils: HashMap<StencilKey, Arc<DeviceStencil>>,
     pub timings: GraphTimings,
     /// Search without the axes all points agree on (see [`crate::neighbors::fixed_radius_search_in`]).
     pub reduce_flat_axes: bool,
@@ -233,10 +264,10 @@ impl StepGraph {
 
     fn stencil_with(
         &mut self,
-        key: String,
         (geometry, window, mirrored): (FilterGeometry, Window, bool),
         (data, queries, radius, ignore): (usize, usize, f32, bool),
     ) -> Result<Arc<DeviceStencil>, NeighborError> {
+        let key = StencilKey::new((data, queries, radius.to_bits(), ignore), &geometry, window, mirrored);
         if let Some(s) = self.stencils.get(&key) {
             return Ok(s.clone());
         }
@@ -276,32 +307,12 @@ impl StepGraph {
         data: usize,
         queries: usize,
     ) -> Result<Arc<DeviceStencil>, NeighborError> {
-        let key = format!(
-            "c{data}/{queries}/{}/{}/{:?}/{:?}/{:?}/{:?}/{}/{:?}",
-            cfg.radius.to_bits(),
-            cfg.ignore_query_point,
-            cfg.kernel_size,
-            cfg.window,
-            cfg.coordinate_mapping,
-            cfg.interpolation,
-            cfg.align_corners,
-            cfg.offset.map(f32::to_bits)
-        );
-        self.stencil_with(key, (cfg.geometry(), cfg.window, false), (data, queries, cfg.radius, cfg.ignore_query_point))
+        self.stencil_with((cfg.geometry(), cfg.window, false), (data, queries, cfg.radius, cfg.ignore_query_point))
     }
 
     /// The stencil of an ASCC on set `set` (self excluded).
     pub fn ascc(&mut self, cfg: &AsccConfig, set: usize) -> Result<Arc<DeviceStencil>, NeighborError> {
-        let key = format!(
-            "a{set}/{}/{:?}/{:?}/{:?}/{:?}/{}",
-            cfg.radius.to_bits(),
-            cfg.kernel_size,
-            cfg.window,
-            cfg.coordinate_mapping,
-            cfg.interpolation,
-            cfg.align_corners
-        );
-        self.stencil_with(key, (cfg.geometry(), cfg.window, true), (set, set, cfg.radius, true))
+        self.stencil_with((cfg.geometry(), cfg.window, true), (set, set, cfg.radius, true))
     }
 }
 

@@ -5,6 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use crate::filter::{CoordinateMapping, FilterGeometry, Interpolation};
 use crate::neighbors::Point;
 
 pub fn rng(seed: u64) -> ChaCha8Rng {
@@ -143,4 +144,17 @@ pub fn gradient_check(
         }
     }
     worst
+}
+
+/// A 3D filter of kernel `[6, 6, 6]` over a ball of radius 0.1, with the mapping, interpolation
+/// and corners every layer uses by default.
+pub fn geometry_6() -> FilterGeometry {
+    FilterGeometry {
+        kernel_size: [6, 6, 6],
+        extent: 0.2,
+        mapping: CoordinateMapping::BallToCubeVolumePreserving,
+        interpolation: Interpolation::Linear,
+        align_corners: true,
+        offset: [0.0; 3],
+    }
 }

@@ -19,16 +19,17 @@ use rmpv::Value;
 
 use crate::error::DataError;
 
-/// A point or vector, metres (or m/s); 2D data has z = 0.
-pub type Vec3 = [f32; 3];
+/// A point or vector, metres (or m/s); 2D data has z = 0. The same type as `dmcf_core::Point`
+/// (this crate has no Burn, so it names it too).
+pub type Point = [f32; 3];
 
 /// Static boundary particles of a scene: positions and inward wall normals.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Boundary {
     /// `[M, 3]` positions, metres.
-    pub pos: Vec<Vec3>,
+    pub pos: Vec<Point>,
     /// `[M, 3]` unit normals pointing into the fluid domain.
-    pub normals: Vec<Vec3>,
+    pub normals: Vec<Point>,
 }
 
 /// One stored frame of a scene.
@@ -39,15 +40,15 @@ pub struct Frame {
     /// Scene name, e.g. `sim_0000`.
     pub scene_id: String,
     /// `[N, 3]` fluid particle positions, metres.
-    pub pos: Vec<Vec3>,
+    pub pos: Vec<Point>,
     /// `[N, 3]` fluid particle velocities, m/s.
-    pub vel: Vec<Vec3>,
+    pub vel: Vec<Point>,
     /// `[N]` particle masses, kg (per unit length/area in 1D/2D).
     pub m: Vec<f32>,
     /// `[N]` kinematic viscosity per particle.
     pub viscosity: Vec<f32>,
     /// Gravity, m/s², when the scene stores it.
-    pub grav: Option<Vec3>,
+    pub grav: Option<Point>,
     /// Boundary particles (present in the first frame of a file).
     pub boundary: Option<Boundary>,
 }
@@ -82,7 +83,7 @@ fn nd_f32(shape: &[usize], values: impl Iterator<Item = f32>) -> Value {
     ])
 }
 
-fn nd_vec3(v: &[Vec3]) -> Value {
+fn nd_vec3(v: &[Point]) -> Value {
     nd_f32(&[v.len(), 3], v.iter().flat_map(|p| p.iter().copied()))
 }
 
@@ -237,7 +238,7 @@ fn floats(ctx: &Ctx, field: &str, v: &Value, shape: &[Option<usize>]) -> Result<
     Ok((a.shape, values))
 }
 
-fn vec3s(ctx: &Ctx, field: &str, v: &Value, n: Option<usize>) -> Result<Vec<Vec3>, DataError> {
+fn vec3s(ctx: &Ctx, field: &str, v: &Value, n: Option<usize>) -> Result<Vec<Point>, DataError> {
     let (_, vals) = floats(ctx, field, v, &[n, Some(3)])?;
     Ok(vals.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }

@@ -19,5 +19,5 @@ pub mod summary;
 pub mod vtk;
 
 pub use error::DataError;
-pub use format::{Boundary, Frame, Vec3};
+pub use format::{Boundary, Frame, Point};
 pub use io::{read_frames, write_frames};

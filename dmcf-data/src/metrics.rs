@@ -4,9 +4,9 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
-use crate::format::Vec3;
+use crate::format::Point;
 
-fn sub(a: &Vec3, b: &Vec3) -> [f64; 3] {
+fn sub(a: &Point, b: &Point) -> [f64; 3] {
     [a[0] as f64 - b[0] as f64, a[1] as f64 - b[1] as f64, a[2] as f64 - b[2] as f64]
 }
 
@@ -14,12 +14,12 @@ fn norm2(d: [f64; 3]) -> f64 {
     d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
 }
 
-fn check_same_len(a: &[Vec3], b: &[Vec3]) {
+fn check_same_len(a: &[Point], b: &[Point]) {
     assert_eq!(a.len(), b.len(), "prediction and truth differ in particle count");
 }
 
 /// Mean per-particle distance `(1/N) Σ_i |x_i − y_i|`, metres (the paper's "RMSE" column).
-pub fn mean_distance(x: &[Vec3], y: &[Vec3]) -> f64 {
+pub fn mean_distance(x: &[Point], y: &[Point]) -> f64 {
     check_same_len(x, y);
     if x.is_empty() {
         return 0.0;
@@ -28,7 +28,7 @@ pub fn mean_distance(x: &[Vec3], y: &[Vec3]) -> f64 {
 }
 
 /// Root-mean-square distance `√((1/N) Σ_i |x_i − y_i|²)`, metres.
-pub fn rmse(x: &[Vec3], y: &[Vec3]) -> f64 {
+pub fn rmse(x: &[Point], y: &[Point]) -> f64 {
     check_same_len(x, y);
     if x.is_empty() {
         return 0.0;
@@ -59,8 +59,8 @@ fn kl(p: &[f64], q: &[f64]) -> f64 {
 /// Jensen–Shannon divergence (natural log, in `[0, ln 2]`) of the speed `|v|` histograms of
 /// prediction and truth on `bins` shared bins over `[0, max speed of both]`:
 /// `½ KL(P‖M) + ½ KL(Q‖M)`, `M = ½(P + Q)`.
-pub fn velocity_jsd(v_pred: &[Vec3], v_true: &[Vec3], bins: usize) -> f64 {
-    let speed = |v: &Vec3| norm2([v[0] as f64, v[1] as f64, v[2] as f64]).sqrt();
+pub fn velocity_jsd(v_pred: &[Point], v_true: &[Point], bins: usize) -> f64 {
+    let speed = |v: &Point| norm2([v[0] as f64, v[1] as f64, v[2] as f64]).sqrt();
     let max = v_pred.iter().chain(v_true).map(speed).fold(0.0, f64::max);
     let p = histogram(v_pred.iter().map(speed), bins, max);
     let q = histogram(v_true.iter().map(speed), bins, max);
@@ -71,7 +71,7 @@ pub fn velocity_jsd(v_pred: &[Vec3], v_true: &[Vec3], bins: usize) -> f64 {
 /// DMCF-code variant: the mean over the three velocity components of `KL(P_true ‖ P_pred)` of
 /// per-component histograms on shared bins over `[min, max]` of both, with `1e-10` added to every
 /// bin of the prediction (then renormalised) so the divergence stays finite.
-pub fn velocity_kl_components(v_pred: &[Vec3], v_true: &[Vec3], bins: usize) -> f64 {
+pub fn velocity_kl_components(v_pred: &[Point], v_true: &[Point], bins: usize) -> f64 {
     let mut total = 0.0;
     for c in 0..3 {
         let lo = v_pred.iter().chain(v_true).map(|v| v[c] as f64).fold(f64::INFINITY, f64::min);
@@ -91,8 +91,8 @@ pub fn velocity_kl_components(v_pred: &[Vec3], v_true: &[Vec3], bins: usize) -> 
 
 /// SPH-style density `ρ_i = Σ_j (1 − |x_i − p_j|²/r²)³` over `p_j` in `points ∪ boundary` within
 /// r (self included), per particle of `points`.
-pub fn density(points: &[Vec3], boundary: &[Vec3], r: f32) -> Vec<f64> {
-    let all: Vec<Vec3> = points.iter().chain(boundary).copied().collect();
+pub fn density(points: &[Point], boundary: &[Point], r: f32) -> Vec<f64> {
+    let all: Vec<Point> = points.iter().chain(boundary).copied().collect();
     if all.is_empty() {
         return Vec::new();
     }
@@ -120,7 +120,7 @@ pub fn density(points: &[Vec3], boundary: &[Vec3], r: f32) -> Vec<f64> {
 }
 
 /// Max-density deviation `|1 − max_i ρ(x_i) / max_i ρ(y_i)|` (see [`density`]).
-pub fn max_density_deviation(x: &[Vec3], y: &[Vec3], boundary: &[Vec3], r: f32) -> f64 {
+pub fn max_density_deviation(x: &[Point], y: &[Point], boundary: &[Point], r: f32) -> f64 {
     let max = |v: Vec<f64>| v.into_iter().fold(0.0, f64::max);
     let (mx, my) = (max(density(x, boundary, r)), max(density(y, boundary, r)));
     if my == 0.0 {
@@ -131,7 +131,7 @@ pub fn max_density_deviation(x: &[Vec3], y: &[Vec3], boundary: &[Vec3], r: f32) 
 
 /// Momentum change per step `|Σ_i m_i (v_i' − v_i)/dt − Σ_i m_i g|` (N, i.e. kg·m/s²): zero for
 /// a step that conserves momentum up to the external force.
-pub fn momentum_change(v0: &[Vec3], v1: &[Vec3], m: &[f32], dt: f64, g: Vec3) -> f64 {
+pub fn momentum_change(v0: &[Point], v1: &[Point], m: &[f32], dt: f64, g: Point) -> f64 {
     check_same_len(v0, v1);
     assert_eq!(m.len(), v0.len(), "one mass per particle");
     let mut f = [0.0f64; 3];
@@ -145,7 +145,7 @@ pub fn momentum_change(v0: &[Vec3], v1: &[Vec3], m: &[f32], dt: f64, g: Vec3) ->
 }
 
 /// Centre of mass (equal masses), metres.
-pub fn centre_of_mass(x: &[Vec3]) -> [f64; 3] {
+pub fn centre_of_mass(x: &[Point]) -> [f64; 3] {
     let mut c = [0.0; 3];
     for p in x {
         for k in 0..3 {
@@ -158,7 +158,7 @@ pub fn centre_of_mass(x: &[Vec3]) -> [f64; 3] {
 
 /// Distance between the centres of mass of prediction and truth, metres (average it over frames
 /// for the trajectory error of the droplet scenes). Needs no particle correspondence.
-pub fn centre_of_mass_error(x: &[Vec3], y: &[Vec3]) -> f64 {
+pub fn centre_of_mass_error(x: &[Point], y: &[Point]) -> f64 {
     let (a, b) = (centre_of_mass(x), centre_of_mass(y));
     norm2([a[0] - b[0], a[1] - b[1], a[2] - b[2]]).sqrt()
 }
@@ -178,7 +178,7 @@ mod tests {
 
     #[test]
     fn jsd_is_zero_for_equal_and_ln2_for_disjoint() {
-        let a: Vec<Vec3> = (0..100).map(|i| [i as f32 / 100.0, 0.0, 0.0]).collect();
+        let a: Vec<Point> = (0..100).map(|i| [i as f32 / 100.0, 0.0, 0.0]).collect();
         assert_eq!(velocity_jsd(&a, &a, 32), 0.0);
         let slow = vec![[0.0f32, 0.0, 0.0]; 50];
         let fast = vec![[1.0f32, 0.0, 0.0]; 50];
@@ -204,7 +204,7 @@ mod tests {
         let v0 = vec![[0.0, 1.0, 0.0], [2.0, 0.0, 0.0]];
         let g = [0.0, -9.81, 0.0];
         let dt = 0.02;
-        let v1: Vec<Vec3> = v0.iter().map(|v| [v[0], v[1] + (dt as f32) * g[1], v[2]]).collect();
+        let v1: Vec<Point> = v0.iter().map(|v| [v[0], v[1] + (dt as f32) * g[1], v[2]]).collect();
         assert!(momentum_change(&v0, &v1, &[1.0, 1.0], dt, g) < 1e-5);
         // An internal pair force conserves momentum too.
         let v2 = vec![[0.1, 1.0 + (dt as f32) * g[1], 0.0], [1.9, (dt as f32) * g[1], 0.0]];

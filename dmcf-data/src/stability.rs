@@ -5,12 +5,12 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
-use crate::format::Vec3;
+use crate::format::Point;
 
 /// The walls of a scene: boundary particles with normals into the fluid, and their bbox.
 pub struct Walls {
-    points: Vec<Vec3>,
-    normals: Vec<Vec3>,
+    points: Vec<Point>,
+    normals: Vec<Point>,
     tree: Option<ImmutableKdTree<f32, 3>>,
     /// Bbox of the boundary particles (`None` without walls).
     pub bbox: Option<([f32; 3], [f32; 3])>,
@@ -18,11 +18,11 @@ pub struct Walls {
 
 impl Walls {
     /// Walls from boundary particles `[M, 3]` and their unit normals `[M, 3]`.
-    pub fn new(points: &[Vec3], normals: &[Vec3]) -> Self {
+    pub fn new(points: &[Point], normals: &[Point]) -> Self {
         assert_eq!(points.len(), normals.len(), "one normal per boundary particle");
         let finite: Vec<usize> = (0..points.len()).filter(|&i| points[i].iter().all(|v| v.is_finite())).collect();
-        let points: Vec<Vec3> = finite.iter().map(|&i| points[i]).collect();
-        let normals: Vec<Vec3> = finite.iter().map(|&i| normals[i]).collect();
+        let points: Vec<Point> = finite.iter().map(|&i| points[i]).collect();
+        let normals: Vec<Point> = finite.iter().map(|&i| normals[i]).collect();
         let tree = (!points.is_empty())
             .then(|| ImmutableKdTree::new_from_slice(&points).expect("k-d tree over finite points"));
         let bbox = (!points.is_empty()).then(|| {
@@ -46,7 +46,7 @@ impl Walls {
 
     /// Grows the domain (initially the walls' bbox) to contain `points` (e.g. the initial
     /// fluid, which may stand above open walls).
-    pub fn include(mut self, points: &[Vec3]) -> Self {
+    pub fn include(mut self, points: &[Point]) -> Self {
         if let Some((lo, hi)) = self.bbox.as_mut() {
             for p in points.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
                 for a in 0..3 {
@@ -61,7 +61,7 @@ impl Walls {
     /// Particles that left the domain: outside its bbox grown by `margin` on every axis, except
     /// on the open side `up` (unit vector; fluid may rise above open walls), i.e. the offset
     /// outside the bbox must not point up. None without walls.
-    pub fn escaped(&self, pos: &[Vec3], margin: f32, up: [f32; 3]) -> usize {
+    pub fn escaped(&self, pos: &[Point], margin: f32, up: [f32; 3]) -> usize {
         let Some((lo, hi)) = self.bbox else { return 0 };
         pos.iter()
             .filter(|p| {
@@ -92,16 +92,16 @@ impl Walls {
     /// boundary particles within 2 spacings, e.g. a 1D floor), past its first layer (the nearest
     /// boundary particle `b`, normal `n`, is within a spacing and `(x − b)·n < −spacing / 2`).
     /// Escaped particles are not counted twice.
-    pub fn tunnelled(&self, pos: &[Vec3], spacing: f32, margin: f32) -> usize {
+    pub fn tunnelled(&self, pos: &[Point], spacing: f32, margin: f32) -> usize {
         self.tunnelled_particles(pos, spacing, margin).len()
     }
 
     /// The particles [`Walls::tunnelled`] counts.
-    pub fn tunnelled_particles(&self, pos: &[Vec3], spacing: f32, margin: f32) -> Vec<usize> {
+    pub fn tunnelled_particles(&self, pos: &[Point], spacing: f32, margin: f32) -> Vec<usize> {
         let Some(tree) = &self.tree else { return Vec::new() };
         let (lo, hi) = self.bbox.expect("walls have a bbox");
         let eight = std::num::NonZero::new(8).expect("8 > 0");
-        let along = |p: &Vec3, i: u64| -> f32 {
+        let along = |p: &Point, i: u64| -> f32 {
             let (b, n) = (self.points[i as usize], self.normals[i as usize]);
             (0..3).map(|a| (p[a] - b[a]) * n[a]).sum()
         };
@@ -135,12 +135,12 @@ pub fn total_mass(m: &[f32]) -> f64 {
 }
 
 /// Kinetic energy `½ Σ m |v|²`, J (per unit length/area in 1D/2D).
-pub fn kinetic_energy(vel: &[Vec3], m: &[f32]) -> f64 {
+pub fn kinetic_energy(vel: &[Point], m: &[f32]) -> f64 {
     vel.iter().zip(m).map(|(v, &m)| 0.5 * m as f64 * v.iter().map(|&c| (c as f64).powi(2)).sum::<f64>()).sum()
 }
 
 /// Momentum `Σ m v`, kg·m/s.
-pub fn momentum(vel: &[Vec3], m: &[f32]) -> [f64; 3] {
+pub fn momentum(vel: &[Point], m: &[f32]) -> [f64; 3] {
     let mut p = [0.0; 3];
     for (v, &m) in vel.iter().zip(m) {
         for a in 0..3 {
@@ -187,7 +187,7 @@ pub fn extent_along(bbox: ([f32; 3], [f32; 3]), g: [f32; 3]) -> f64 {
 
 /// Median distance to the nearest other particle (metres): the particle spacing of a frame.
 /// `None` for fewer than two particles.
-pub fn median_spacing(pos: &[Vec3]) -> Option<f32> {
+pub fn median_spacing(pos: &[Point]) -> Option<f32> {
     if pos.len() < 2 || pos.iter().any(|p| p.iter().any(|v| !v.is_finite())) {
         return None;
     }
@@ -214,7 +214,7 @@ mod tests {
 
     /// A floor at y = −d/2 (one layer, normals +y) from x = 0 to 1.
     fn floor(d: f32) -> Walls {
-        let pts: Vec<Vec3> = (0..=(1.0 / d) as usize).map(|i| [i as f32 * d, -0.5 * d, 0.0]).collect();
+        let pts: Vec<Point> = (0..=(1.0 / d) as usize).map(|i| [i as f32 * d, -0.5 * d, 0.0]).collect();
         let normals = vec![[0.0, 1.0, 0.0]; pts.len()];
         Walls::new(&pts, &normals)
     }
@@ -229,13 +229,13 @@ mod tests {
         let pos = [[0.5, 0.5 * d, 0.0], [0.3, -0.2 * d, 0.0], [0.2, -1.2 * d, 0.0], [0.4, -0.5, 0.0]];
         assert_eq!(w.tunnelled(&pos, d, d), 1);
         // Inside a solid 2D lattice (an obstacle): at a cell centre, 0.71 spacings from 4 points.
-        let solid: Vec<Vec3> = (0..5).flat_map(|i| (0..5).map(move |j| [i as f32 * d, j as f32 * d, 0.0])).collect();
-        let normals: Vec<Vec3> =
+        let solid: Vec<Point> = (0..5).flat_map(|i| (0..5).map(move |j| [i as f32 * d, j as f32 * d, 0.0])).collect();
+        let normals: Vec<Point> =
             solid.iter().map(|p| if p[1] > 2.0 * d { [0.0, 1.0, 0.0] } else { [0.0, -1.0, 0.0] }).collect();
         let s = Walls::new(&solid, &normals);
         assert_eq!(s.tunnelled(&[[1.5 * d, 2.5 * d, 0.0], [1.5 * d, 3.5 * d, 0.0], [2.0 * d, 5.0 * d, 0.0]], d, d), 2);
         // A gap 1.4 spacings wide between two walls facing each other: the fluid in it is fine.
-        let mut gap: Vec<Vec3> = (0..10).map(|i| [i as f32 * d, 0.0, 0.0]).collect();
+        let mut gap: Vec<Point> = (0..10).map(|i| [i as f32 * d, 0.0, 0.0]).collect();
         let mut gn = vec![[0.0, 1.0, 0.0]; gap.len()];
         gap.extend((0..10).map(|i| [i as f32 * d, 1.4 * d, 0.0]));
         gn.extend(vec![[0.0, -1.0, 0.0]; 10]);
@@ -259,9 +259,9 @@ mod tests {
         let m = vec![0.5f32; 4];
         let g = [0.0, -9.81, 0.0];
         // Thrown downwards at 1 m/s: the budget ½ M (v0 + g t)² is reached exactly.
-        let v0: Vec<Vec3> = vec![[0.0, -1.0, 0.0]; 4];
+        let v0: Vec<Point> = vec![[0.0, -1.0, 0.0]; 4];
         let t = 0.3f32;
-        let v1: Vec<Vec3> = v0.iter().map(|v| [v[0], v[1] + g[1] * t, v[2]]).collect();
+        let v1: Vec<Point> = v0.iter().map(|v| [v[0], v[1] + g[1] * t, v[2]]).collect();
         let (p0, p1) = (momentum(&v0, &m), momentum(&v1, &m));
         let mass = total_mass(&m);
         let drift = momentum_drift(p0, p1, mass, g, t as f64, 1.0);
@@ -282,7 +282,7 @@ mod tests {
 
     #[test]
     fn spacing_of_a_lattice_is_its_pitch() {
-        let pos: Vec<Vec3> =
+        let pos: Vec<Point> =
             (0..10).flat_map(|i| (0..10).map(move |j| [i as f32 * 0.02, j as f32 * 0.02, 0.0])).collect();
         assert!((median_spacing(&pos).unwrap() - 0.02).abs() < 1e-6);
         assert_eq!(median_spacing(&pos[..1]), None);

@@ -7,12 +7,12 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::error::DataError;
-use crate::format::{Frame, Vec3};
+use crate::format::{Frame, Point};
 use crate::io::write_atomic;
 use crate::metrics::density;
 
 /// Median nearest-neighbour distance of `points` (a particle-spacing estimate), metres.
-pub fn median_spacing(points: &[Vec3]) -> Option<f32> {
+pub fn median_spacing(points: &[Point]) -> Option<f32> {
     if points.len() < 2 {
         return None;
     }
@@ -82,7 +82,7 @@ impl Array {
 
 /// The `.vtp` document of one frame; `boundary` is drawn as type-1 particles, `radius` is the
 /// density kernel's support; `binary`: the raw appended encoding instead of ASCII.
-pub fn frame_to_vtp(frame: &Frame, boundary: &[Vec3], radius: f32, binary: bool) -> Vec<u8> {
+pub fn frame_to_vtp(frame: &Frame, boundary: &[Point], radius: f32, binary: bool) -> Vec<u8> {
     let rho_fluid = density(&frame.pos, boundary, radius);
     let n = frame.len() + boundary.len();
     let points = frame.pos.iter().chain(boundary).flatten().copied().collect();
@@ -158,7 +158,7 @@ pub fn write_vtp_series(
     radius: Option<f32>,
     dt: Option<f64>,
 ) -> Result<Vec<std::path::PathBuf>, DataError> {
-    let boundary: Vec<Vec3> =
+    let boundary: Vec<Point> =
         frames.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
     let radius = radius.or_else(|| frames.first().and_then(|f| median_spacing(&f.pos)).map(|d| 2.0 * d)).unwrap_or(0.1);
     let files = frames

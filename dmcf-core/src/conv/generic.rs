@@ -53,20 +53,9 @@ mod tests {
     use super::*;
     use crate::conv::device_stencil::IndexMode;
     use crate::conv::stencil::Stencil;
-    use crate::filter::{CoordinateMapping, FilterGeometry, Interpolation, Window};
+    use crate::filter::{FilterGeometry, Window};
     use crate::neighbors::fixed_radius_search;
     use crate::testing::{rng, side_for, uniform};
-
-    fn geometry() -> FilterGeometry {
-        FilterGeometry {
-            kernel_size: [6, 6, 6],
-            extent: 0.2,
-            mapping: CoordinateMapping::BallToCubeVolumePreserving,
-            interpolation: Interpolation::Linear,
-            align_corners: true,
-            offset: [0.0; 3],
-        }
-    }
 
     /// The generic path split into many query chunks (both layouts, and the transposed
     /// layout's fallback to im2col) gives the whole result: outputs and both gradients to
@@ -89,7 +78,7 @@ mod tests {
             let data = uniform(&mut r, m, dims, side);
             let queries = uniform(&mut r, n, dims, side);
             let nl = fixed_radius_search(&data, &queries, radius, false).unwrap();
-            let geom = FilterGeometry { kernel_size, extent: 2.0 * radius, ..geometry() };
+            let geom = FilterGeometry { kernel_size, extent: 2.0 * radius, ..crate::testing::geometry_6() };
             let host = Arc::new(Stencil::new(nl, &geom, Window::Poly6));
             let taps = host.tap_list().weight.len();
             for (cin, cout) in [(3, 5), (5, 3)] {

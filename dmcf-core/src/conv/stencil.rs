@@ -433,20 +433,8 @@ impl Stencil {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::filter::{CoordinateMapping, Interpolation};
     use crate::neighbors::fixed_radius_search;
     use crate::testing::{rng, side_for, uniform};
-
-    fn geometry() -> FilterGeometry {
-        FilterGeometry {
-            kernel_size: [6, 6, 6],
-            extent: 0.2,
-            mapping: CoordinateMapping::BallToCubeVolumePreserving,
-            interpolation: Interpolation::Linear,
-            align_corners: true,
-            offset: [0.0; 3],
-        }
-    }
 
     /// Taps of edge (i, j) as a sorted list of (cell, weight bits).
     fn taps_of(s: &Stencil, i: u32, j: u32) -> Vec<(u32, u32)> {
@@ -464,9 +452,9 @@ mod tests {
         let mut r = rng(3);
         let pts = uniform(&mut r, 300, 3, side_for(300, 3, 0.1, 20.0));
         let nl = fixed_radius_search(&pts, &pts, 0.1, true).unwrap();
-        let direct = Stencil::new(&nl, &geometry(), Window::Peak);
-        let mirrored = Stencil::new_mirrored(&nl, &geometry(), Window::Peak);
-        let k = geometry().volume() as u32;
+        let direct = Stencil::new(&nl, &crate::testing::geometry_6(), Window::Peak);
+        let mirrored = Stencil::new_mirrored(&nl, &crate::testing::geometry_6(), Window::Peak);
+        let k = crate::testing::geometry_6().volume() as u32;
         let mut checked = 0;
         for i in 0..pts.len() as u32 {
             for &j in &nl.indices[nl.range(i as usize)] {

@@ -20,8 +20,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use dmcf_core::simulator::Scene;
+use dmcf_core::Point;
 use dmcf_data::stability::median_spacing;
-use dmcf_data::Vec3;
 use nalgebra::{Complex, DMatrix, DVector};
 use serde::Serialize;
 
@@ -178,7 +178,7 @@ pub struct Mode {
     pub re: f64,
     pub im: f64,
     /// Where the mode's position amplitude is, amplitude²-weighted (metres; in `top` only).
-    pub centre: Option<Vec3>,
+    pub centre: Option<Point>,
 }
 
 impl Mode {
@@ -201,7 +201,7 @@ fn amplitude(mode: &[Complex<f64>], n: usize, d: usize) -> Vec<f64> {
 }
 
 /// The amplitude²-weighted mean of `pos`.
-fn centre_of(pos: &[Vec3], amp: &[f64]) -> Vec3 {
+fn centre_of(pos: &[Point], amp: &[f64]) -> Point {
     let w: f64 = amp.iter().map(|a| a * a).sum();
     [0, 1, 2]
         .map(|a| (pos.iter().zip(amp).map(|(p, m)| p[a] as f64 * m * m).sum::<f64>() / w.max(f64::MIN_POSITIVE)) as f32)
@@ -240,9 +240,9 @@ pub struct LinearReport {
     /// The dominant mode's position amplitude per particle (largest 1), in the scene's order.
     pub dominant_amplitude: Vec<f64>,
     /// The amplitude-weighted centre of the dominant mode (metres).
-    pub dominant_centre: Vec3,
+    pub dominant_centre: Point,
     /// The rest state's positions (metres).
-    pub rest_positions: Vec<Vec3>,
+    pub rest_positions: Vec<Point>,
     /// Where the growing modes go when left to grow.
     pub saturation: Saturation,
     pub stable: bool,
@@ -286,20 +286,20 @@ fn modes_of(j: &DMatrix<f64>, ev: &[Complex<f64>], k: usize, growing: f64) -> Ve
 /// the positions come from `template`, of the velocities 0.
 pub struct StateLayout {
     pub axes: &'static [usize],
-    pub template: Vec<Vec3>,
+    pub template: Vec<Point>,
 }
 
 impl StateLayout {
-    pub fn flatten(&self, pos: &[Vec3], vel: &[Vec3]) -> Vec<f64> {
+    pub fn flatten(&self, pos: &[Point], vel: &[Point]) -> Vec<f64> {
         let axes = self.axes;
-        let flat = |p: &[Vec3]| p.iter().flat_map(|q| axes.iter().map(move |&a| q[a] as f64)).collect::<Vec<_>>();
+        let flat = |p: &[Point]| p.iter().flat_map(|q| axes.iter().map(move |&a| q[a] as f64)).collect::<Vec<_>>();
         let mut s = flat(pos);
         s.extend(flat(vel));
         s
     }
-    pub fn unflatten(&self, s: &[f64]) -> (Vec<Vec3>, Vec<Vec3>) {
+    pub fn unflatten(&self, s: &[f64]) -> (Vec<Point>, Vec<Point>) {
         let (n, d) = (self.template.len(), self.axes.len());
-        let read = |part: &[f64], base: &[Vec3]| -> Vec<Vec3> {
+        let read = |part: &[f64], base: &[Point]| -> Vec<Point> {
             (0..n)
                 .map(|i| {
                     let mut q = base[i];

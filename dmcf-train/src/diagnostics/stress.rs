@@ -13,11 +13,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use dmcf_core::simulator::{rollout, Scene};
 use dmcf_core::Network;
+use dmcf_core::Point;
 use dmcf_data::metrics::max_density_deviation;
 use dmcf_data::stability::{
     energy_budget, extent_along, kinetic_energy, median_spacing, momentum, momentum_drift, total_mass, Walls,
 };
-use dmcf_data::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::Serialize;
@@ -77,7 +77,7 @@ pub enum Model<'a> {
 
 impl Model<'_> {
     /// Rolls `c` out for `c.frames` frames, calling `each(k, pos, vel)` after frame k.
-    fn rollout(&self, c: &CaseScene, each: &mut dyn FnMut(usize, &[Vec3], &[Vec3])) -> Result<(), String> {
+    fn rollout(&self, c: &CaseScene, each: &mut dyn FnMut(usize, &[Point], &[Point])) -> Result<(), String> {
         self.frames(&c.scene, &c.pos, &c.vel, c.frames, each)
     }
 
@@ -86,10 +86,10 @@ impl Model<'_> {
     fn frames(
         &self,
         scene: &Scene,
-        pos: &[Vec3],
-        vel: &[Vec3],
+        pos: &[Point],
+        vel: &[Point],
         frames: usize,
-        each: &mut dyn FnMut(usize, &[Vec3], &[Vec3]),
+        each: &mut dyn FnMut(usize, &[Point], &[Point]),
     ) -> Result<(), String> {
         match self {
             Model::Network(net) => rollout(net, scene, pos, vel, frames, &net.device(), |k, p, v, _| each(k, p, v))
@@ -104,7 +104,7 @@ impl Model<'_> {
     }
 
     /// One frame from `(pos, vel)` in `scene`: the new positions and velocities.
-    pub fn step_once(&self, scene: &Scene, pos: &[Vec3], vel: &[Vec3]) -> Result<(Vec<Vec3>, Vec<Vec3>), String> {
+    pub fn step_once(&self, scene: &Scene, pos: &[Point], vel: &[Point]) -> Result<(Vec<Point>, Vec<Point>), String> {
         let mut out = None;
         self.frames(scene, pos, vel, 1, &mut |_, p, v| out = Some((p.to_vec(), v.to_vec())))?;
         out.ok_or_else(|| "the model returned no frame".to_string())
@@ -251,8 +251,8 @@ pub struct StressReport {
 
 /// A case's initial state.
 struct CaseScene {
-    pos: Vec<Vec3>,
-    vel: Vec<Vec3>,
+    pos: Vec<Point>,
+    vel: Vec<Point>,
     mass: Vec<f32>,
     scene: Scene,
     frames: usize,
@@ -264,8 +264,8 @@ struct CaseScene {
 /// The base scene and the scales derived from it.
 struct Base<'a> {
     cfg: &'a TrainConfig,
-    pos: Vec<Vec3>,
-    vel: Vec<Vec3>,
+    pos: Vec<Point>,
+    vel: Vec<Point>,
     mass: Vec<f32>,
     scene: Scene,
     spacing: f32,
@@ -311,7 +311,7 @@ impl Base<'_> {
     }
 
     /// The base case with other positions, velocities or gravity.
-    fn with(&self, pos: Vec<Vec3>, vel: Vec<Vec3>, gravity: [f32; 3], frames: usize) -> CaseScene {
+    fn with(&self, pos: Vec<Point>, vel: Vec<Point>, gravity: [f32; 3], frames: usize) -> CaseScene {
         let mass = if pos.len() == self.pos.len() { self.mass.clone() } else { vec![self.mass[0]; pos.len()] };
         CaseScene {
             pos,
@@ -325,7 +325,7 @@ impl Base<'_> {
     }
 
     /// The base case without walls: momentum changes by the external force alone.
-    fn without_walls(&self, vel: Vec<Vec3>, gravity: [f32; 3], frames: usize) -> CaseScene {
+    fn without_walls(&self, vel: Vec<Point>, gravity: [f32; 3], frames: usize) -> CaseScene {
         let mut c = self.with(self.pos.clone(), vel, gravity, frames);
         c.scene.boundary.clear();
         c.scene.normals.clear();
@@ -334,7 +334,7 @@ impl Base<'_> {
     }
 
     /// Every velocity kicked by a quarter spacing per step in a random direction.
-    fn kicked(&self, rng: &mut impl Rng) -> Vec<Vec3> {
+    fn kicked(&self, rng: &mut impl Rng) -> Vec<Point> {
         let axes = self.cfg.model.active_axes();
         let unit = self.spacing / self.dt();
         self.vel
@@ -387,7 +387,7 @@ impl Base<'_> {
                     all.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), p| (l.min(p[axis]), h.max(p[axis])));
                 let reach = self.cfg.model.channels.len() as f32 * self.cfg.model.widest_radius();
                 let step = hi - lo + reach;
-                let shift = |pts: &[Vec3], k: usize| -> Vec<Vec3> {
+                let shift = |pts: &[Point], k: usize| -> Vec<Point> {
                     pts.iter()
                         .map(|p| {
                             let mut q = *p;
@@ -464,7 +464,7 @@ fn run_case(
     let p0 = momentum(&c.vel, &c.mass);
     let drop = walls.bbox.map(|b| extent_along(b, c.scene.gravity));
     // Tiled copies are compared with the base frame tiled the same way: same max density.
-    let reference: &[Vec3] = &base.pos;
+    let reference: &[Point] = &base.pos;
     let r0 = base.cfg.model.radii[0];
     let mut rep = CaseReport {
         case: name.into(),

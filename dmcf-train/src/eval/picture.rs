@@ -7,12 +7,11 @@
 //! went: a rollout that loses a few particles metres away would otherwise shrink the whole box
 //! to a dot. Points outside the frame are drawn on its edge in red, where they left it.
 
+use dmcf_core::Point;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use image::{Rgb, RgbImage};
-
-type P3 = [f32; 3];
 
 /// The x–y square a picture shows: `centre` ± `span`/2, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,7 +22,7 @@ struct Frame {
 
 impl Frame {
     /// The square around the finite points of `sets` with a 5 % margin; `None` when there are none.
-    fn around(sets: &[&[P3]]) -> Option<Frame> {
+    fn around(sets: &[&[Point]]) -> Option<Frame> {
         let mut lo = [f32::INFINITY; 2];
         let mut hi = [f32::NEG_INFINITY; 2];
         for p in sets.iter().flat_map(|s| s.iter()) {
@@ -42,7 +41,7 @@ impl Frame {
 
     /// Pixel of `p` in a `size`² image (y up), and whether `p` lies outside the frame (then the
     /// pixel is clamped onto the edge); `None` for a non-finite point.
-    fn pixel(&self, p: &P3, size: u32) -> Option<((i32, i32), bool)> {
+    fn pixel(&self, p: &Point, size: u32) -> Option<((i32, i32), bool)> {
         let s = size as f32;
         let px = ((p[0] - self.centre[0]) / self.span + 0.5) * s;
         let py = (0.5 - (p[1] - self.centre[1]) / self.span) * s;
@@ -58,14 +57,14 @@ impl Frame {
 /// Draws the layers (points, colour) into a `size`² image framed on the x–y bbox of `frame_on`
 /// (all layers when that has no finite point); points outside the frame are drawn on its edge in
 /// [`OUTSIDE`]. Written to a temp file and renamed.
-pub fn scatter_framed(path: &Path, frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3])], size: u32) -> Result<()> {
+pub fn scatter_framed(path: &Path, frame_on: &[&[Point]], layers: &[(&[Point], [u8; 3])], size: u32) -> Result<()> {
     let (img, _, _) = render(frame_on, layers, size);
     save(&img, path)
 }
 
 /// The raw picture of [`scatter_framed`], its frame, and whether a point was outside it.
-fn render(frame_on: &[&[P3]], layers: &[(&[P3], [u8; 3])], size: u32) -> (RgbImage, Frame, bool) {
-    let all: Vec<&[P3]> = layers.iter().map(|(p, _)| *p).collect();
+fn render(frame_on: &[&[Point]], layers: &[(&[Point], [u8; 3])], size: u32) -> (RgbImage, Frame, bool) {
+    let all: Vec<&[Point]> = layers.iter().map(|(p, _)| *p).collect();
     let frame =
         Frame::around(frame_on).or_else(|| Frame::around(&all)).unwrap_or(Frame { centre: [0.5, 0.5], span: 1.0 });
     let mut img = RgbImage::from_pixel(size, size, Rgb([255, 255, 255]));
@@ -106,12 +105,12 @@ const MARGIN: [u32; 4] = [84, 40, 190, 56];
 /// one the bare picture is written.
 pub fn picture(
     path: &Path,
-    frame_on: &[&[P3]],
-    layers: &[(&[P3], [u8; 3], &str)],
+    frame_on: &[&[Point]],
+    layers: &[(&[Point], [u8; 3], &str)],
     size: u32,
     title: &str,
 ) -> Result<()> {
-    let bare: Vec<(&[P3], [u8; 3])> = layers.iter().map(|(p, c, _)| (*p, *c)).collect();
+    let bare: Vec<(&[Point], [u8; 3])> = layers.iter().map(|(p, c, _)| (*p, *c)).collect();
     let (data, frame, outside) = render(frame_on, &bare, size);
     if !crate::eval::plot::font() {
         return save(&data, path);
@@ -256,7 +255,8 @@ mod tests {
     fn an_escaped_point_is_red_on_the_edge_and_leaves_the_scene_its_size() {
         let dir = std::env::temp_dir().join(format!("dmcf-picture-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let walls: Vec<P3> = (0..=10).flat_map(|i| [[i as f32 * 0.1, 0.0, 0.0], [0.0, i as f32 * 0.1, 0.0]]).collect();
+        let walls: Vec<Point> =
+            (0..=10).flat_map(|i| [[i as f32 * 0.1, 0.0, 0.0], [0.0, i as f32 * 0.1, 0.0]]).collect();
         let fluid = vec![[0.5, 0.5, 0.0], [100.0, -50.0, 0.0]];
         let path = dir.join("framed.png");
         scatter_framed(&path, &[&walls], &[(&walls, WALL), (&fluid, PRED)], 64).unwrap();
@@ -317,7 +317,8 @@ mod tests {
         }
         let dir = tempfile::tempdir().unwrap();
         let dir = std::env::var("DMCF_KEEP_PICTURE").map(std::path::PathBuf::from).unwrap_or(dir.path().to_path_buf());
-        let walls: Vec<P3> = (0..=10).flat_map(|i| [[i as f32 * 0.1, 0.0, 0.0], [0.0, i as f32 * 0.1, 0.0]]).collect();
+        let walls: Vec<Point> =
+            (0..=10).flat_map(|i| [[i as f32 * 0.1, 0.0, 0.0], [0.0, i as f32 * 0.1, 0.0]]).collect();
         let truth = vec![[0.3, 0.3, 0.0]];
         let fluid = vec![[0.5, 0.5, 0.0], [100.0, -50.0, 0.0]];
         let path = dir.join("p.png");

@@ -5,8 +5,9 @@
 //! command non-zero (its frames are still written).
 
 use dmcf_core::network::NetworkConfig;
+use dmcf_core::Point;
 use dmcf_data::stability::{energy_budget, extent_along, kinetic_energy, median_spacing, total_mass, Walls};
-use dmcf_data::{Frame, Vec3};
+use dmcf_data::Frame;
 
 use crate::train::dataset::SceneData;
 
@@ -21,7 +22,7 @@ const MAX_SPACINGS_FROM_ORIGIN: f32 = 1.0 / (100.0 * f32::EPSILON);
 pub fn check_scene(model: &NetworkConfig, sd: &SceneData) -> Result<Vec<String>, String> {
     let f0 = &sd.frames[0];
     let name = sd.file.display();
-    let first_bad = |v: &[Vec3]| v.iter().position(|p| p.iter().any(|c| !c.is_finite()));
+    let first_bad = |v: &[Point]| v.iter().position(|p| p.iter().any(|c| !c.is_finite()));
     if let Some(i) = first_bad(&f0.pos) {
         return Err(format!("{name}: fluid particle {i} has a non-finite position {:?}", f0.pos[i]));
     }
@@ -50,7 +51,7 @@ pub fn check_scene(model: &NetworkConfig, sd: &SceneData) -> Result<Vec<String>,
         ));
     }
     let axes = model.active_axes();
-    let extent = |pts: &[Vec3], a: usize| {
+    let extent = |pts: &[Point], a: usize| {
         let (lo, hi) = pts.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), p| (l.min(p[a]), h.max(p[a])));
         if pts.is_empty() {
             0.0
@@ -93,14 +94,14 @@ pub fn check_scene(model: &NetworkConfig, sd: &SceneData) -> Result<Vec<String>,
 /// Watches a rollout frame by frame with the stress suite's bounds.
 pub struct Watch {
     walls: Walls,
-    up: Vec3,
+    up: Point,
     spacing: f32,
     ke0: f64,
     mass: f64,
     v0: f64,
     drop: Option<f64>,
     v_floor: f64,
-    gravity: Vec3,
+    gravity: Point,
     dt: f64,
     masses: Vec<f32>,
     /// The first frame where particles left the domain, and how many.
@@ -141,7 +142,7 @@ impl Watch {
     }
 
     /// Frame `k` (1-based).
-    pub fn frame(&mut self, k: usize, pos: &[Vec3], vel: &[Vec3]) {
+    pub fn frame(&mut self, k: usize, pos: &[Point], vel: &[Point]) {
         if self.first_escape.is_none() {
             let n = self.walls.escaped(pos, self.spacing, self.up);
             if n > 0 {
@@ -172,7 +173,7 @@ impl Watch {
 }
 
 /// Frame `k` of a rollout from `f0` (masses, viscosities and gravity carried over).
-pub fn frame_from(f0: &Frame, k: usize, pos: &[Vec3], vel: &[Vec3]) -> Frame {
+pub fn frame_from(f0: &Frame, k: usize, pos: &[Point], vel: &[Point]) -> Frame {
     Frame {
         frame_id: f0.frame_id + k as i64,
         scene_id: f0.scene_id.clone(),
