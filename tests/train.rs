@@ -63,7 +63,7 @@ fn resumed_training_equals_the_uninterrupted_run() {
     };
     let last = params("last.ckpt").1;
     for step in [25, 50, 75, 100] {
-        let (s, p) = params(&dmcf_train::train::trainer::step_checkpoint_name(step));
+        let (s, p) = params(&dmcf_train::train::run_files::step_checkpoint_name(step));
         assert_eq!(s, step);
         let same = p.iter().zip(&last).all(|(x, y)| x.0.iter().zip(&y.0).all(|(u, v)| u.to_bits() == v.to_bits()));
         assert_eq!(same, step == 100, "step{step}.ckpt against the final parameters");

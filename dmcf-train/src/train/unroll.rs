@@ -8,12 +8,11 @@ use anyhow::{Context, Result};
 use burn::prelude::*;
 use dmcf_core::simulator::{first_non_finite, host_points, step, tensor_points, Scene};
 use dmcf_core::Network;
+use dmcf_core::Point;
 use dmcf_data::metrics::max_density_deviation;
 use serde::{Deserialize, Serialize};
 
 use crate::train::loss::frame_loss;
-
-type P3 = [f32; 3];
 
 /// Which ground-truth frames the warm-up's density test and the unrolled steps are compared
 /// with (`[train] warmup_targets`).
@@ -82,7 +81,7 @@ pub struct UnrolledStep {
 
 impl UnrolledStep {
     /// `[N, 3]` predicted positions on the host, metres.
-    pub fn pos(&self) -> Vec<P3> {
+    pub fn pos(&self) -> Vec<Point> {
         host_points(self.pred.clone().detach())
     }
 
@@ -110,10 +109,10 @@ pub fn unroll(
     model: &Network,
     inference: &Network,
     scene: &Scene,
-    pos: Vec<P3>,
-    vel: Vec<P3>,
-    truth: &dyn Fn(usize) -> Vec<P3>,
-    jitter: impl FnOnce(&mut [P3]),
+    pos: Vec<Point>,
+    vel: Vec<Point>,
+    truth: &dyn Fn(usize) -> Vec<Point>,
+    jitter: impl FnOnce(&mut [Point]),
     s: &UnrollSettings,
     label: &str,
 ) -> Result<Unrolled> {
@@ -225,9 +224,9 @@ mod tests {
         let cfg = NetworkConfig::preset(Preset::Column1d);
         let net = Network::init_seeded(&cfg, &dev, 3);
         let inference = net.valid();
-        let pos: Vec<P3> = (0..20).map(|i| [0.0, 0.005 + 0.005 * i as f32, 0.0]).collect();
+        let pos: Vec<Point> = (0..20).map(|i| [0.0, 0.005 + 0.005 * i as f32, 0.0]).collect();
         let vel = vec![[0.0; 3]; pos.len()];
-        let boundary: Vec<P3> = (0..5).map(|i| [0.0, -0.005 * i as f32, 0.0]).collect();
+        let boundary: Vec<Point> = (0..5).map(|i| [0.0, -0.005 * i as f32, 0.0]).collect();
         let scene = Scene { normals: vec![[0.0, 1.0, 0.0]; boundary.len()], boundary, gravity: cfg.gravity };
         let start = pos.clone();
         let truth = move |k: usize| start.iter().map(|p| [p[0], p[1] + 1e-3 * k as f32, p[2]]).collect();
