@@ -11,40 +11,17 @@
 
 use std::sync::{Arc, Mutex};
 
-use kiddo::ImmutableKdTree;
-use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
-use thiserror::Error;
 
 pub mod cell_grid;
+mod error;
+mod kd_tree;
 mod points;
 
 use cell_grid::CellGrid;
+pub use error::NeighborError;
+use kd_tree::{AxisTree, Finder};
 pub use points::{bbox, Point};
-
-/// Errors of the neighbour search.
-#[derive(Debug, Error, PartialEq)]
-pub enum NeighborError {
-    /// A coordinate is NaN or infinite.
-    #[error("{set} point {index} has a non-finite coordinate {value:?}")]
-    NonFinite {
-        /// `"data"` or `"query"`.
-        set: &'static str,
-        /// Row of the offending point.
-        index: usize,
-        /// The point.
-        value: Point,
-    },
-    /// The radius is not a positive finite number.
-    #[error("search radius must be positive and finite, got {0}")]
-    BadRadius(f32),
-    /// More data points than a `u32` index can address.
-    #[error("too many data points for u32 indices: {0}")]
-    TooManyPoints(usize),
-    /// The k-d tree could not be built.
-    #[error("k-d tree construction failed: {0}")]
-    Tree(String),
-}
 
 /// Neighbours of every query point within a fixed radius, in CSR layout.
 ///
@@ -130,48 +107,8 @@ pub fn flat_axes(data: &[Point], queries: &[Point]) -> [bool; 3] {
     flat
 }
 
-/// A k-d tree over the `K` axes `axes` of the data points only.
-struct AxisTree<const K: usize> {
-    tree: ImmutableKdTree<f32, K>,
-    axes: [usize; K],
-}
-
-impl<const K: usize> AxisTree<K> {
-    fn new(data: &[Point], axes: [usize; K]) -> Result<Self, NeighborError> {
-        let pts: Vec<[f32; K]> = data.iter().map(|p| axes.map(|a| p[a])).collect();
-        let tree = ImmutableKdTree::new_from_slice(&pts).map_err(|e| NeighborError::Tree(format!("{e:?}")))?;
-        Ok(AxisTree { tree, axes })
-    }
-
-    /// Appends to `out` every data point within `r2` of `x` (in the tree's own arithmetic).
-    fn find(&self, x: &Point, r2: f32, out: &mut Vec<u32>) {
-        let q = self.axes.map(|a| x[a]);
-        // The visitor form: no result vector per query.
-        self.tree.query(&q).within::<SquaredEuclidean<f32>>(r2).unsorted().visit(|n| out.push(n.item));
-    }
-}
-
 /// One block of queries' search results: counts, indices, relative positions, squared distances.
 type Block = (Vec<usize>, Vec<u32>, Vec<Point>, Vec<f32>);
-
-/// Candidate finder over the non-flat axes (none: every point is a candidate).
-enum Finder {
-    All(u32),
-    D1(AxisTree<1>),
-    D2(AxisTree<2>),
-    D3(AxisTree<3>),
-}
-
-impl Finder {
-    fn find(&self, x: &Point, r2: f32, out: &mut Vec<u32>) {
-        match self {
-            Finder::All(m) => out.extend(0..*m),
-            Finder::D1(t) => t.find(x, r2, out),
-            Finder::D2(t) => t.find(x, r2, out),
-            Finder::D3(t) => t.find(x, r2, out),
-        }
-    }
-}
 
 /// Fixed-radius search of `data` around every point of `queries`.
 ///
@@ -313,7 +250,8 @@ impl NeighborSearch {
         let offsets = offsets_of(blocks.iter().flat_map(|b| b.0.iter().copied()), queries.len());
         let total = *offsets.last().unwrap();
         // Copy the blocks into their places in parallel: the lists of a large scene are GBs,
-        // and first-touching fresh pages sequentially was a fifth of a network step.
+        // and first-touching fresh pages sequentially is slow (docs/performance.md, *Why the
+        // code is shaped so*).
         let (mut indices, mut rel, mut dist2) = (vec![0u32; total], vec![[0.0f32; 3]; total], vec![0.0f32; total]);
         let parts = split_runs(&mut indices, &mut rel, &mut dist2, blocks.iter().map(|b| b.1.len()));
         parts.into_par_iter().zip(blocks.par_iter()).for_each(|((a, b, c), (_, idx, r, d2))| {
@@ -328,8 +266,8 @@ impl NeighborSearch {
 
 /// [`NeighborSearch::search`] through a cell grid, in two passes: count every query's
 /// neighbours, then write each query's run straight into its place in the final arrays (in
-/// parallel over blocks of queries). No per-block buffers are grown and copied: on the 3D
-/// network's lists, growing and copying them was a third of the search.
+/// parallel over blocks of queries). No per-block buffers are grown and copied (what that cost:
+/// docs/performance.md, *Why the code is shaped so*).
 fn search_grid(grid: &CellGrid, data: &[Point], queries: &[Point], radius: f32, ignore: bool) -> NeighborList {
     let r2 = radius * radius;
     let counts: Vec<usize> = queries.par_iter().map(|x| grid.count(x, r2, ignore)).collect();
