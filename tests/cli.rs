@@ -50,6 +50,11 @@ fn bad_input_fails_with_a_message() {
     assert!(err.contains("bad.msgpack.zst") && err.contains("zstd"), "{err}");
     let (ok, _, err) = dmcf(&["compare", FILE, "/nonexistent.msgpack.zst"]);
     assert!(!ok && err.contains("/nonexistent.msgpack.zst"), "{err}");
+    // A checkpoint where a dataset file belongs is named as one, not as a corrupt stream.
+    let ckpt = dir.path().join("best.ckpt");
+    std::fs::write(&ckpt, b"DMCFCKPT1\nrest of a checkpoint").unwrap();
+    let (ok, _, err) = dmcf(&["inspect", ckpt.to_str().unwrap()]);
+    assert!(!ok && err.contains("best.ckpt") && err.contains("a dmcf checkpoint"), "{err}");
 }
 
 /// `dmcf rollout configs/dlf-pretrained.toml` on a scene in the original format reproduces the

@@ -48,6 +48,17 @@ impl Default for MetricSet {
     }
 }
 
+/// Why two rollouts cannot be compared, or a metric name is not one.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CompareError {
+    #[error("unknown metric `{name}` (metrics: {})", MetricSet::NAMES.join(", "))]
+    UnknownMetric { name: String },
+    #[error("nothing to compare: the prediction has {pred} frames, the truth {truth}")]
+    NoFrames { pred: usize, truth: usize },
+    #[error("frame {frame}: prediction has {pred} particles, truth {truth}")]
+    ParticleCounts { frame: usize, pred: usize, truth: usize },
+}
+
 impl MetricSet {
     /// The names accepted by [`MetricSet::parse`].
     pub const NAMES: [&'static str; 6] = ["distance", "emd", "velocity", "density", "com", "momentum"];
@@ -57,7 +68,7 @@ impl MetricSet {
     }
 
     /// From names (see [`MetricSet::NAMES`]); an empty list means all.
-    pub fn parse<S: AsRef<str>>(names: &[S]) -> Result<Self, String> {
+    pub fn parse<S: AsRef<str>>(names: &[S]) -> Result<Self, CompareError> {
         if names.is_empty() {
             return Ok(MetricSet::all());
         }
@@ -77,7 +88,7 @@ impl MetricSet {
                 "density" => m.density = true,
                 "com" => m.centre_of_mass = true,
                 "momentum" => m.momentum = true,
-                other => return Err(format!("unknown metric `{other}` (metrics: {})", MetricSet::NAMES.join(", "))),
+                other => return Err(CompareError::UnknownMetric { name: other.to_string() }),
             }
         }
         Ok(m)
@@ -124,15 +135,15 @@ pub struct Comparison {
 ///
 /// # Errors
 /// A message naming the frame where the particle counts differ.
-pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<Comparison, String> {
+pub fn compare(pred: &[Frame], truth: &[Frame], opt: &CompareOptions) -> Result<Comparison, CompareError> {
     let boundary: Vec<[f32; 3]> =
         truth.iter().find_map(|f| f.boundary.as_ref()).map(|b| b.pos.clone()).unwrap_or_default();
     let n = pred.len().min(truth.len());
     if n == 0 {
-        return Err(format!("nothing to compare: the prediction has {} frames, the truth {}", pred.len(), truth.len()));
+        return Err(CompareError::NoFrames { pred: pred.len(), truth: truth.len() });
     }
     if let Some(t) = (0..n).find(|&t| pred[t].len() != truth[t].len()) {
-        return Err(format!("frame {t}: prediction has {} particles, truth {}", pred[t].len(), truth[t].len()));
+        return Err(CompareError::ParticleCounts { frame: t, pred: pred[t].len(), truth: truth[t].len() });
     }
     // Frames in parallel: each frame's metrics are independent, and the exact EMD of a large
     // scene (seconds per frame) is sequential inside.
@@ -223,6 +234,6 @@ mod tests {
         }
         assert!(full.frames[2].momentum_change.is_some() && full.mean.mean_distance > 0.0);
         assert_eq!(MetricSet::parse::<&str>(&[]).unwrap(), MetricSet::all());
-        assert!(MetricSet::parse(&["emd", "speed"]).unwrap_err().contains("unknown metric `speed`"));
+        assert!(MetricSet::parse(&["emd", "speed"]).unwrap_err().to_string().contains("unknown metric `speed`"));
     }
 }

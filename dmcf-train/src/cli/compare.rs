@@ -99,7 +99,7 @@ pub fn run(args: &CompareArgs) -> Result<()> {
         dt,
         gravity,
         emd_max_particles: args.emd_max_particles,
-        metrics: dmcf_data::compare::MetricSet::parse(&args.metrics).map_err(anyhow::Error::msg)?,
+        metrics: dmcf_data::compare::MetricSet::parse(&args.metrics)?,
     };
     let c = compare(&pred, &truth, &opt)
         .map_err(|e| anyhow::anyhow!("{} vs {}: {e}", args.pred.display(), args.truth.display()))?;

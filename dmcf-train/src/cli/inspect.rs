@@ -44,6 +44,11 @@ pub fn run(args: &InspectArgs) -> Result<()> {
             bail!("{}: no *.msgpack.zst files below this directory", args.path.display());
         }
         f
+    } else if crate::train::checkpoint::is_checkpoint(&args.path) {
+        bail!(
+            "{}: a dmcf checkpoint, not a dataset file (evaluate it with `dmcf eval CONFIG --checkpoint {0}`)",
+            args.path.display()
+        );
     } else {
         vec![args.path.clone()]
     };

@@ -123,7 +123,7 @@ fn row(
     reference: &[Frame],
     opt: &CompareOptions,
 ) -> Result<BenchRow> {
-    let c = compare(pred, reference, opt).map_err(anyhow::Error::msg)?;
+    let c = compare(pred, reference, opt)?;
     let last = c.frames.last().map(|f| f.mean_distance).unwrap_or(0.0);
     Ok(BenchRow {
         name,
@@ -216,7 +216,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
     let (reference, ref_spf) = sph_rollout(&m, &sd, frames, ref_dt)?;
     let timed = |metrics: MetricSet| -> Result<f64> {
         let t0 = std::time::Instant::now();
-        compare(&reference, &reference, &CompareOptions { metrics, ..opt.clone() }).map_err(anyhow::Error::msg)?;
+        compare(&reference, &reference, &CompareOptions { metrics, ..opt.clone() })?;
         Ok(t0.elapsed().as_secs_f64())
     };
     let metric_seconds = (timed(opt.metrics)?, timed(MetricSet::all())?);

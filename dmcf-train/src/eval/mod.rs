@@ -186,9 +186,9 @@ pub fn evaluate_with(
             dt: Some(cfg.model.dt as f64),
             gravity: sd.scene.gravity,
             emd_max_particles: cfg.eval.emd_max_particles,
-            metrics: MetricSet::parse(&cfg.eval.metrics).map_err(anyhow::Error::msg)?,
+            metrics: MetricSet::parse(&cfg.eval.metrics)?,
         };
-        let c = compare(&pred, &sd.frames[..=steps], &opt).map_err(anyhow::Error::msg)?;
+        let c = compare(&pred, &sd.frames[..=steps], &opt)?;
         let png = out_dir.join(format!("{}.png", sd.name().trim_end_matches(".msgpack.zst")));
         let last = pred.last().expect("frame 0 at least");
         let (wall, truth) = (&sd.scene.boundary[..], &sd.frames[steps].pos[..]);

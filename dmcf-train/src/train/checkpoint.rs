@@ -58,6 +58,14 @@ pub struct Loaded {
     optim: Vec<u8>,
 }
 
+/// Whether `path` starts like a `dmcf` checkpoint (for telling a checkpoint given where a
+/// dataset file is expected from a corrupt dataset file).
+pub fn is_checkpoint(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; MAGIC.len()];
+    std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == MAGIC
+}
+
 /// Reads a checkpoint; errors name the file and the block.
 pub fn load(path: &Path) -> Result<Loaded> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
