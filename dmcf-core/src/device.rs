@@ -5,6 +5,24 @@
 
 use burn::tensor::Device;
 
+/// Why a backend or device spec gives no device.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DeviceError {
+    #[error("unknown backend '{0}' (expected ndarray, wgpu or flex)")]
+    UnknownBackend(String),
+    #[error("the {backend} backend is not compiled in: rebuild with `--features {backend}`")]
+    NotCompiled { backend: &'static str },
+    #[error("device `{spec}`: {why}")]
+    Spec { spec: String, why: String },
+}
+
+impl DeviceError {
+    /// The error about device spec `spec`: `why`, or the error `e` it comes from.
+    fn spec(spec: &str, why: impl std::fmt::Display) -> Self {
+        DeviceError::Spec { spec: spec.to_string(), why: why.to_string() }
+    }
+}
+
 /// Which backend to run on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -20,13 +38,13 @@ pub enum BackendKind {
 }
 
 impl std::str::FromStr for BackendKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = DeviceError;
+    fn from_str(s: &str) -> Result<Self, DeviceError> {
         match s {
             "ndarray" | "cpu" => Ok(BackendKind::Ndarray),
             "wgpu" | "gpu" => Ok(BackendKind::Wgpu),
             "flex" => Ok(BackendKind::Flex),
-            other => Err(format!("unknown backend '{other}' (expected ndarray, wgpu or flex)")),
+            other => Err(DeviceError::UnknownBackend(other.to_string())),
         }
     }
 }
@@ -34,41 +52,41 @@ impl std::str::FromStr for BackendKind {
 // NdArray is deprecated in Burn 0.22 in favour of Flex; the design card keeps it the default.
 /// The device of a backend, or an error naming the missing cargo feature.
 #[allow(deprecated)]
-pub fn device(kind: BackendKind) -> Result<Device, String> {
+pub fn device(kind: BackendKind) -> Result<Device, DeviceError> {
     match kind {
         BackendKind::Ndarray => Ok(Device::ndarray()),
         #[cfg(feature = "wgpu")]
         BackendKind::Wgpu => Ok(Device::wgpu(Default::default())),
         #[cfg(not(feature = "wgpu"))]
-        BackendKind::Wgpu => Err("the wgpu backend is not compiled in: rebuild with `--features wgpu`".into()),
+        BackendKind::Wgpu => Err(DeviceError::NotCompiled { backend: "wgpu" }),
         #[cfg(feature = "flex")]
         BackendKind::Flex => Ok(Device::flex()),
         #[cfg(not(feature = "flex"))]
-        BackendKind::Flex => Err("the flex backend is not compiled in: rebuild with `--features flex`".into()),
+        BackendKind::Flex => Err(DeviceError::NotCompiled { backend: "flex" }),
     }
 }
 
 /// The device a spec names: `ndarray` (or `cpu`): the CPU; `wgpu`: wgpu's default adapter;
 /// `wgpu:N`: the N-th discrete GPU; `wgpu:integrated:N`, `wgpu:virtual:N`; `wgpu:cpu`: a
 /// software adapter (Mesa's lavapipe). An error names the spec (and the missing feature).
-pub fn device_from_spec(spec: &str) -> Result<Device, String> {
+pub fn device_from_spec(spec: &str) -> Result<Device, DeviceError> {
     let spec = spec.trim();
     let (backend, rest) = spec.split_once(':').map_or((spec, None), |(b, r)| (b, Some(r)));
-    let kind: BackendKind = backend.parse().map_err(|e| format!("device `{spec}`: {e}"))?;
+    let kind: BackendKind = backend.parse().map_err(|e| DeviceError::spec(spec, e))?;
     match (kind, rest) {
         (BackendKind::Ndarray, None) => device(kind),
         (BackendKind::Ndarray | BackendKind::Flex, Some(_)) => {
-            Err(format!("device `{spec}`: {backend} takes no index"))
+            Err(DeviceError::spec(spec, format!("{backend} takes no index")))
         }
-        (BackendKind::Flex, None) => device(kind).map_err(|e| format!("device `{spec}`: {e}")),
+        (BackendKind::Flex, None) => device(kind).map_err(|e| DeviceError::spec(spec, e)),
         (BackendKind::Wgpu, rest) => wgpu_device(spec, rest),
     }
 }
 
 #[cfg(feature = "wgpu")]
-fn wgpu_device(spec: &str, rest: Option<&str>) -> Result<Device, String> {
+fn wgpu_device(spec: &str, rest: Option<&str>) -> Result<Device, DeviceError> {
     use burn::tensor::DeviceKind;
-    let index = |s: &str| s.parse::<usize>().map_err(|_| format!("device `{spec}`: `{s}` is not an index"));
+    let index = |s: &str| s.parse::<usize>().map_err(|_| DeviceError::spec(spec, format!("`{s}` is not an index")));
     let kind = match rest.map(|r| r.split_once(':').map_or((r, None), |(a, b)| (a, Some(b)))) {
         None => DeviceKind::DefaultDevice,
         Some(("cpu", None)) => DeviceKind::Cpu,
@@ -76,17 +94,15 @@ fn wgpu_device(spec: &str, rest: Option<&str>) -> Result<Device, String> {
         Some(("virtual", Some(i))) => DeviceKind::VirtualGpu(index(i)?),
         Some((i, None)) => DeviceKind::DiscreteGpu(index(i)?),
         Some(_) => {
-            return Err(format!(
-                "device `{spec}`: expected wgpu, wgpu:N, wgpu:integrated:N, wgpu:virtual:N or wgpu:cpu"
-            ))
+            return Err(DeviceError::spec(spec, "expected wgpu, wgpu:N, wgpu:integrated:N, wgpu:virtual:N or wgpu:cpu"))
         }
     };
     Ok(Device::wgpu(kind))
 }
 
 #[cfg(not(feature = "wgpu"))]
-fn wgpu_device(spec: &str, _rest: Option<&str>) -> Result<Device, String> {
-    device(BackendKind::Wgpu).map_err(|e| format!("device `{spec}`: {e}"))
+fn wgpu_device(spec: &str, _rest: Option<&str>) -> Result<Device, DeviceError> {
+    device(BackendKind::Wgpu).map_err(|e| DeviceError::spec(spec, e))
 }
 
 /// Whether `device` (with or without autodiff) is the NdArray CPU device.
