@@ -135,16 +135,16 @@ mod tests {
         assert!(is_ndarray(&device_from_spec("ndarray").unwrap()));
         assert!(is_ndarray(&device_from_spec(" cpu ").unwrap()));
         for (bad, says) in [("cuda", "unknown backend"), ("ndarray:1", "no index"), ("wgpu:x", "wgpu")] {
-            let e = device_from_spec(bad).unwrap_err();
+            let e = device_from_spec(bad).unwrap_err().to_string();
             assert!(e.contains(bad) && e.contains(says), "{bad}: {e}");
         }
         let e = device_from_spec("wgpu:integrated:z");
         assert!(e.is_err());
         #[cfg(not(feature = "wgpu"))]
-        assert!(device_from_spec("wgpu:0").unwrap_err().contains("--features wgpu"));
-        assert!(device_from_spec("flex:0").unwrap_err().contains("no index"));
+        assert!(device_from_spec("wgpu:0").unwrap_err().to_string().contains("--features wgpu"));
+        assert!(device_from_spec("flex:0").unwrap_err().to_string().contains("no index"));
         #[cfg(not(feature = "flex"))]
-        assert!(device_from_spec("flex").unwrap_err().contains("--features flex"));
+        assert!(device_from_spec("flex").unwrap_err().to_string().contains("--features flex"));
         #[cfg(feature = "flex")]
         {
             let flex = device_from_spec("flex").unwrap();
