@@ -77,6 +77,7 @@ fn main() -> anyhow::Result<()> {
             boundary: &walls,
             normals: &normals,
             gravity: f.grav.unwrap_or(cfg.gravity),
+            history: None,
         };
         let t0 = Instant::now();
         let mut graph = StepGraph::new(&dev);

@@ -66,12 +66,12 @@ fn train_configs() -> Vec<std::path::PathBuf> {
     v
 }
 
-/// `configs/` holds what users run: the quick start, each paper family with its baselines and
-/// `-small` variants, the published models and the released models' configs.
+/// `configs/` holds what users run: the quick start, each paper family with its baselines (No-Sym,
+/// CConv, GNS) and `-small` variants, the published models and the released models' configs.
 #[test]
-fn configs_holds_at_most_twenty_canonical_configs() {
+fn configs_holds_at_most_twenty_two_canonical_configs() {
     let n = canonical_configs().len();
-    assert!((15..=20).contains(&n), "{n} configs in configs/: research runs belong in experiments/<name>/");
+    assert!((15..=22).contains(&n), "{n} configs in configs/: research runs belong in experiments/<name>/");
 }
 
 /// Every training config parses (unknown keys would be errors), its model validates, the

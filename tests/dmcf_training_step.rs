@@ -32,7 +32,7 @@ use common::{fixture, max_abs_diff, Fixture};
 use dmcf_core::network::import::{dmcf_variables, import_dmcf};
 use dmcf_core::simulator::Scene;
 use dmcf_train::train::config::TrainConfig;
-use dmcf_train::train::unroll::{unroll, UnrollSettings};
+use dmcf_train::train::unroll::{unroll, State, UnrollSettings};
 use serde_json::Value;
 
 #[test]
@@ -144,8 +144,7 @@ fn training_step_equals_the_original(config: &str, case: &str) {
             &net,
             &inference,
             &scene,
-            fx.points(&key("start_pos")),
-            fx.points(&key("start_vel")),
+            State::new(fx.points(&key("start_pos")), fx.points(&key("start_vel"))),
             &truth,
             |_| {},
             &s,

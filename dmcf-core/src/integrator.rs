@@ -7,6 +7,8 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use serde::{Deserialize, Serialize};
 
+use crate::neighbors::Point;
+
 /// Predictor used before the network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -33,6 +35,15 @@ impl Integrator {
             Integrator::Trapezoid => pos + (vel_star.clone() + vel).mul_scalar(dt).div_scalar(2.0),
         };
         (pos_star, vel_star)
+    }
+
+    /// The position `x` a predicted state `(x*, v*)` was predicted from (host rows; exact up to
+    /// rounding): Euler `x = x* − dt·v*`, trapezoid `x = x* − dt·(2v* − dt·g)/2`.
+    pub fn position_before(self, pos_star: &Point, vel_star: &Point, dt: f32, gravity: [f32; 3]) -> Point {
+        std::array::from_fn(|a| match self {
+            Integrator::Euler => pos_star[a] - dt * vel_star[a],
+            Integrator::Trapezoid => pos_star[a] - dt * (2.0 * vel_star[a] - dt * gravity[a]) / 2.0,
+        })
     }
 }
 
@@ -62,7 +73,8 @@ mod tests {
         for integ in [Integrator::Euler, Integrator::Trapezoid] {
             let (xs, vs) = integ.predict(x.clone(), v.clone(), dt, g);
             let zero = Tensor::zeros([1, 3], &d);
-            let (x1, v1) = correct(x.clone(), xs, zero, dt);
+            let (x1, v1) = correct(x.clone(), xs.clone(), zero, dt);
+            let xs_host = host_f32(xs.clone());
             let (x1, v1, vs) = (host_f32(x1), host_f32(v1), host_f32(vs));
             assert!((vs[1] + 0.1).abs() < 1e-7);
             let want_y = match integ {
@@ -74,6 +86,11 @@ mod tests {
             // v' = (x' − x)/dt reproduces the predictor's velocity for Euler.
             if integ == Integrator::Euler {
                 assert!((v1[1] + 0.1).abs() < 1e-4);
+            }
+            // And the step's start is recovered from the predicted state.
+            let before = integ.position_before(&[xs_host[0], xs_host[1], xs_host[2]], &[vs[0], vs[1], vs[2]], dt, g);
+            for (a, want) in [0.0f32, 1.0, 0.0].iter().enumerate() {
+                assert!((before[a] - want).abs() < 1e-6, "{integ:?}: {before:?}");
             }
         }
     }

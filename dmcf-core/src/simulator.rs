@@ -61,8 +61,22 @@ pub fn first_non_finite(p: &[Point]) -> Option<usize> {
     p.iter().position(|r| r.iter().any(|v| !v.is_finite()))
 }
 
-/// One time step of `network` from `(pos, vel)`; `step` (0-based) only labels errors.
+/// One time step of `network` from `(pos, vel)`; `step` (0-based) only labels errors. A network
+/// that reads past velocities (GNS) takes every one as `vel`: see [`step_with_history`].
 pub fn step(network: &Network, scene: &Scene, pos: Tensor<2>, vel: Tensor<2>, step: usize) -> Result<Step, SimError> {
+    step_with_history(network, scene, pos, vel, None, step)
+}
+
+/// [`step`] with the velocities before `vel` (`[N, 3·(C − 1)]`, most recent first; see
+/// [`StepInput::history`]); the next step's are `Step::output.next_history`.
+pub fn step_with_history(
+    network: &Network,
+    scene: &Scene,
+    pos: Tensor<2>,
+    vel: Tensor<2>,
+    history: Option<Tensor<2>>,
+    step: usize,
+) -> Result<Step, SimError> {
     let cfg = &network.config;
     if pos.dims()[0] == 0 {
         // Before any tensor op: GPU backends do not all take zero-row tensors.
@@ -85,6 +99,7 @@ pub fn step(network: &Network, scene: &Scene, pos: Tensor<2>, vel: Tensor<2>, st
         boundary: &scene.boundary,
         normals: &scene.normals,
         gravity: scene.gravity,
+        history,
     };
     let output = network.correction(&input, &mut graph).map_err(|source| SimError::Network { step, source })?;
     let t2 = std::time::Instant::now();
@@ -142,10 +157,11 @@ pub fn rollout_while(
 ) -> Result<Vec<StepTimes>, SimError> {
     let mut pos = tensor_points(pos0, device);
     let mut vel = tensor_points(vel0, device);
+    let mut history = None;
     let mut times = Vec::with_capacity(frames);
     for k in 0..frames {
         let t0 = std::time::Instant::now();
-        let s = step(network, scene, pos, vel, k)?;
+        let s = step_with_history(network, scene, pos, vel, history, k)?;
         if !crate::device::is_ndarray(device) {
             // A GPU runs the step asynchronously: wait for it here, so that its time counts as
             // the network's and not as the host copy's. (A failure surfaces in the read below.)
@@ -174,6 +190,7 @@ pub fn rollout_while(
         }
         pos = s.pos;
         vel = s.vel;
+        history = s.output.next_history;
     }
     Ok(times)
 }

@@ -4,7 +4,8 @@
 #   DMCF=target/release/dmcf bash experiments/equal-budget/run.sh [ARM…]
 # ARM is <variant>-<configuration>-seed<k>: variants ascc, nosym; configurations `paper`
 # (WBC-SPH: 4 levels, out_scale dt²) and `2lvl` (2 levels, out_scale 1/128); and `cconv-seed<k>`
-# (DeepLagrangianFluids' network in 2D, its own configuration). Default: all ten.
+# (DeepLagrangianFluids' network in 2D, its own configuration), and `gns-seed<k>` (the graph network
+# simulator, GNS's architecture and velocity noise; issue 53). Default: all twelve.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 dmcf="${DMCF:-$here/../../target/release/dmcf}"
@@ -14,6 +15,7 @@ arm_sets() {
     *-paper-*) echo "model.preset=obstacles2d" ;;
     *-2lvl-*) echo "model.radii=[0.01,0.02] model.strides=[1,2] model.channels=[[8],[16,8],[32,16],[32]] model.out_scale=[0.0078125,0.0078125,0.0]" ;;
     cconv-*) echo "model.preset=dlf model.dims=2 model.kernel_size=[1,4,4] model.radii=[0.01125] model.out_scale=[1.2e-4,1.2e-4,0.0] model.dt=0.0025" ;;
+    gns-*) echo "model.preset=gns2d train.velocity_noise=0.12" ;;
     *) echo "unknown arm $1" >&2; exit 2 ;;
   esac
   case "$1" in
@@ -24,7 +26,7 @@ arm_sets() {
 arms=("$@")
 if [ ${#arms[@]} -eq 0 ]; then
   for seed in 0 1; do
-    arms+=("ascc-paper-seed$seed" "nosym-paper-seed$seed" "ascc-2lvl-seed$seed" "nosym-2lvl-seed$seed" "cconv-seed$seed")
+    arms+=("ascc-paper-seed$seed" "nosym-paper-seed$seed" "ascc-2lvl-seed$seed" "nosym-2lvl-seed$seed" "cconv-seed$seed" "gns-seed$seed")
   done
 fi
 for arm in "${arms[@]}"; do

@@ -20,6 +20,31 @@ pub enum Variant {
     Nosym,
     /// DeepLagrangianFluids' CConv network (single level).
     Cconv,
+    /// The graph network simulator of Sanchez-Gonzalez et al. 2020 (no convolutions; settings
+    /// in `[model.gns]`).
+    Gns,
+}
+
+/// Settings of the `gns` variant (`[model.gns]`); the defaults are the GNS paper's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GnsConfig {
+    /// Width of every latent vector and hidden layer (GNS: 128).
+    pub latent: usize,
+    /// Hidden layers of every MLP (GNS: 2).
+    pub hidden_layers: usize,
+    /// Message-passing steps M (GNS: 10).
+    pub message_passing: usize,
+    /// Velocities per fluid node C: the current one and the C − 1 before it (GNS: 5).
+    pub velocities: usize,
+    /// Width of the learned particle-type embedding (GNS: 16); the types are fluid and wall.
+    pub type_embedding: usize,
+}
+
+impl Default for GnsConfig {
+    fn default() -> Self {
+        GnsConfig { latent: 128, hidden_layers: 2, message_passing: 10, velocities: 5, type_embedding: 16 }
+    }
 }
 
 /// Features of boundary particles.
@@ -41,6 +66,10 @@ pub enum Preset {
     Obstacles2d,
     Column1d,
     Dlf,
+    /// GNS on the 2D obstacle scenes (connectivity radius 2.5 particle spacings).
+    Gns2d,
+    /// GNS on the 3D liquid scenes (connectivity radius 2 particle spacings).
+    Gns3d,
 }
 
 impl Preset {
@@ -51,6 +80,8 @@ impl Preset {
             Preset::Obstacles2d => include_str!("presets/obstacles2d.toml"),
             Preset::Column1d => include_str!("presets/column1d.toml"),
             Preset::Dlf => include_str!("presets/dlf.toml"),
+            Preset::Gns2d => include_str!("presets/gns2d.toml"),
+            Preset::Gns3d => include_str!("presets/gns3d.toml"),
         };
         text.parse().expect("compiled-in presets are valid TOML")
     }
@@ -84,22 +115,29 @@ fn peak() -> Window {
 fn out_kernel() -> [usize; 3] {
     [6, 6, 6]
 }
+fn hidden_kernel() -> [usize; 3] {
+    [4, 4, 4]
+}
+fn one_level() -> Vec<usize> {
+    vec![1]
+}
 
 /// All settings of a network (lengths metres, times seconds).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NetworkConfig {
-    /// `ascc`, `nosym` or `cconv` (DLF).
+    /// `ascc`, `nosym`, `cconv` (DLF) or `gns`.
     pub variant: Variant,
     /// Spatial dimension 1, 2 or 3 (1D lives on y, 2D on x, y).
     pub dims: usize,
     /// Kernel of the hidden CConvs `[Kz, Ky, Kx]`.
+    #[serde(default = "hidden_kernel")]
     pub kernel_size: [usize; 3],
     /// Kernel of the output layer (ASCC, or the No-Sym CConv).
     #[serde(default = "out_kernel")]
     pub output_kernel_size: [usize; 3],
     /// Search radius per level (`radii[0]` = r0, also the loss's radius and, unless
-    /// `output_radius` is set, the output layer's).
+    /// `output_radius` is set, the output layer's; for `gns` the connectivity radius).
     pub radii: Vec<f32>,
     /// Radius of the output layer (ASCC or the No-Sym CConv), metres; default `radii[0]`
     /// (DMCF). A wider one gives every particle more pair partners, so that a load carried
@@ -108,12 +146,14 @@ pub struct NetworkConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output_radius: Option<f32>,
     /// Voxel stride per level (`strides[0]` = 1: the full point set).
+    #[serde(default = "one_level")]
     pub strides: Vec<usize>,
     /// Base voxel size per axis (0 = axis collapsed); level s uses `voxel_size · strides[s]`.
     #[serde(default)]
     pub voxel_size: [f32; 3],
     /// Channels: `[[C0], layer 1 per level, …, last hierarchical layer (level 0 only)]`;
-    /// for `cconv`, `[[C0], hidden…, [3]]` (single level).
+    /// for `cconv`, `[[C0], hidden…, [3]]` (single level); not used by `gns`.
+    #[serde(default)]
     pub channels: Vec<Vec<usize>>,
     /// Voxel hysteresis in cells.
     #[serde(default = "hysteresis")]
@@ -128,7 +168,9 @@ pub struct NetworkConfig {
     /// Drop boundary particles outside the fluid bbox ± margin (DMCF); DLF uses all.
     #[serde(default = "yes")]
     pub boundary_filter: bool,
-    /// Per-axis output scale: `Δx = out_scale ⊙ out`.
+    /// Per-axis output scale: `Δx = out_scale ⊙ out` (not used by `gns`, whose output is an
+    /// acceleration de-normalised with the data's statistics).
+    #[serde(default)]
     pub out_scale: [f32; 3],
     /// Rotate inputs so gravity points to −y, outputs back (scenes with varying gravity).
     #[serde(default)]
@@ -169,6 +211,9 @@ pub struct NetworkConfig {
     /// variants only (an error for `cconv`).
     #[serde(default)]
     pub min_level_points: usize,
+    /// Settings of the `gns` variant (GNS's defaults when absent; an error for the others).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gns: Option<GnsConfig>,
 }
 
 /// A config problem, naming the key.
@@ -196,7 +241,10 @@ impl NetworkConfig {
         let mut merged = match table.remove("preset") {
             Some(toml::Value::String(name)) => Preset::from_name(&name)
                 .ok_or_else(|| {
-                    err("preset", format!("unknown preset '{name}' (liquid3d, obstacles2d, column1d, dlf)"))
+                    err(
+                        "preset",
+                        format!("unknown preset '{name}' (liquid3d, obstacles2d, column1d, dlf, gns2d, gns3d)"),
+                    )
                 })?
                 .table(),
             Some(other) => return Err(err("preset", format!("must be a string, got {other}"))),
@@ -222,11 +270,20 @@ impl NetworkConfig {
         if self.radii.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
             return Err(err("radii", format!("must be positive, got {:?}", self.radii)));
         }
+        if self.variant == Variant::Gns {
+            return self.validate_gns();
+        }
         if self.strides.len() != levels || self.strides.first() != Some(&1) || self.strides.contains(&0) {
             return Err(err(
                 "strides",
                 format!("needs one stride per radius, starting with 1, got {:?}", self.strides),
             ));
+        }
+        if self.gns.is_some() {
+            return Err(err("gns", "settings of the gns variant only"));
+        }
+        if self.out_scale.iter().all(|s| *s == 0.0) {
+            return Err(err("out_scale", "must be set (non-zero on some axis)"));
         }
         if self.channels.len() < 2 || self.channels[0].len() != 1 {
             return Err(err("channels", "needs [[C0], …] with at least one more layer"));
@@ -267,6 +324,40 @@ impl NetworkConfig {
             return Err(err("voxel_size", "coarse levels need a positive voxel size on some axis"));
         }
         Ok(())
+    }
+
+    /// What the `gns` variant needs: one radius (the connectivity radius), its own settings
+    /// positive, none of the hierarchical networks' options.
+    fn validate_gns(&self) -> Result<(), NetworkConfigError> {
+        if self.radii.len() != 1 || self.strides != [1] {
+            return Err(err("radii", "gns has one connectivity radius (radii = [R], strides = [1])"));
+        }
+        let g = self.gns();
+        for (key, v) in [
+            ("gns.latent", g.latent),
+            ("gns.hidden_layers", g.hidden_layers),
+            ("gns.velocities", g.velocities),
+            ("gns.type_embedding", g.type_embedding),
+        ] {
+            if v == 0 {
+                return Err(err(key, "must be positive"));
+            }
+        }
+        for (key, set) in [
+            ("output_radius", self.output_radius.is_some()),
+            ("min_level_points", self.min_level_points > 0),
+            ("rotation_normalisation", self.rotation_normalisation),
+        ] {
+            if set {
+                return Err(err(key, "not an option of the gns variant"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The `gns` settings (the defaults when not given).
+    pub fn gns(&self) -> GnsConfig {
+        self.gns.unwrap_or_default()
     }
 
     /// The axes the problem uses: 1D y, 2D x and y, 3D all.
@@ -318,7 +409,7 @@ mod tests {
 
     #[test]
     fn presets_parse_and_validate() {
-        for p in [Preset::Liquid3d, Preset::Obstacles2d, Preset::Column1d, Preset::Dlf] {
+        for p in [Preset::Liquid3d, Preset::Obstacles2d, Preset::Column1d, Preset::Dlf, Preset::Gns2d, Preset::Gns3d] {
             NetworkConfig::preset(p).validate().unwrap();
         }
     }
@@ -353,6 +444,26 @@ mod tests {
         assert_eq!(NetworkConfig::from_table(t).unwrap_err().key, "radii[1]");
         let t: toml::Table = "preset = 'liquid3d'\nweightless_frame = 'velocity'".parse().unwrap();
         assert_eq!(NetworkConfig::from_table(t).unwrap().weightless_frame, WeightlessFrame::Velocity);
+    }
+
+    #[test]
+    fn gns_settings_are_checked_by_name() {
+        let c = NetworkConfig::preset(Preset::Gns2d);
+        assert_eq!((c.variant, c.gns()), (Variant::Gns, GnsConfig::default()));
+        let t: toml::Table = "preset = 'gns2d'\ngns = { latent = 64, message_passing = 3 }".parse().unwrap();
+        let g = NetworkConfig::from_table(t).unwrap().gns();
+        assert_eq!((g.latent, g.message_passing, g.velocities), (64, 3, 5));
+        for (table, key) in [
+            ("preset = 'gns2d'\ngns = { latent = 0 }", "gns.latent"),
+            ("preset = 'gns2d'\ngns = { layers = 2 }", "gns.layers"),
+            ("preset = 'gns2d'\nradii = [0.01, 0.02]", "radii"),
+            ("preset = 'gns2d'\nrotation_normalisation = true", "rotation_normalisation"),
+            ("preset = 'obstacles2d'\ngns = { latent = 64 }", "gns"),
+            ("preset = 'obstacles2d'\nout_scale = [0.0, 0.0, 0.0]", "out_scale"),
+        ] {
+            let e = NetworkConfig::from_table(table.parse().unwrap()).unwrap_err();
+            assert_eq!(e.key, key, "{table}: {e}");
+        }
     }
 
     #[test]

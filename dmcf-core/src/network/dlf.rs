@@ -105,6 +105,7 @@ impl DlfNet {
             boundary_kept: input.boundary.len(),
             timings: graph.timings,
             work,
+            next_history: None,
         })
     }
 }

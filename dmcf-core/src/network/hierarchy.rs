@@ -308,6 +308,7 @@ impl HierNet {
             boundary_kept: kept.len(),
             timings: graph.timings,
             work,
+            next_history: None,
         })
     }
 }

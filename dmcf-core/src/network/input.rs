@@ -18,6 +18,10 @@ pub struct StepInput<'a> {
     pub normals: &'a [Point],
     /// Gravity, m/s².
     pub gravity: [f32; 3],
+    /// Velocities before the current one `[N, 3·(C − 1)]`, m/s, most recent first, for a
+    /// network that reads a history (GNS: C velocities); `None`: none kept (GNS then takes every
+    /// past velocity as the current one). The other variants ignore it.
+    pub history: Option<Tensor<2>>,
 }
 
 /// The output of one network evaluation.
@@ -36,6 +40,9 @@ pub struct StepOutput {
     pub timings: GraphTimings,
     /// Edges and multiply-adds of the step's convolutions.
     pub work: crate::network::work::Work,
+    /// The history the next step reads ([`StepInput::history`]): this step's velocity first.
+    /// `None` for networks without one.
+    pub next_history: Option<Tensor<2>>,
 }
 
 /// Why a network step failed.

@@ -1,10 +1,12 @@
 //! The networks: the hierarchical ASCC network of DMCF ([`hierarchy`], variants `ascc` and
-//! `nosym`) and DeepLagrangianFluids' CConv network ([`dlf`], variant `cconv`), behind one
-//! [`Network`] module configured by [`NetworkConfig`].
+//! `nosym`), DeepLagrangianFluids' CConv network ([`dlf`], variant `cconv`) and the graph network
+//! simulator ([`gns`], variant `gns`), behind one [`Network`] module configured by
+//! [`NetworkConfig`].
 
 pub mod average;
 pub mod config;
 pub mod dlf;
+pub mod gns;
 pub mod hierarchy;
 pub mod import;
 pub mod input;
@@ -15,7 +17,7 @@ pub mod work;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 
-pub use config::{BoundaryFeatures, NetworkConfig, NetworkConfigError, Preset, Variant};
+pub use config::{BoundaryFeatures, GnsConfig, NetworkConfig, NetworkConfigError, Preset, Variant};
 pub use input::{NetworkError, StepInput, StepOutput};
 pub use rotation::WeightlessFrame;
 pub use skips::Skips;
@@ -23,6 +25,7 @@ pub use skips::Skips;
 use crate::graph::StepGraph;
 use crate::neighbors::{FinderKind, Point};
 use dlf::DlfNet;
+use gns::GnsNet;
 use hierarchy::HierNet;
 
 /// One of the networks, with its config.
@@ -30,6 +33,7 @@ use hierarchy::HierNet;
 pub struct Network {
     pub dlf: Option<DlfNet>,
     pub hier: Option<HierNet>,
+    pub gns: Option<GnsNet>,
     #[module(skip)]
     pub config: NetworkConfig,
     /// Work left out where the scene cannot use it (all on by default; exact).
@@ -65,13 +69,15 @@ impl Network {
     }
 
     fn init_unlocked(config: &NetworkConfig, device: &Device) -> Self {
-        let (dlf, hier) = match config.variant {
-            Variant::Cconv => (Some(DlfNet::init(config, device)), None),
-            Variant::Ascc | Variant::Nosym => (None, Some(HierNet::init(config, device))),
+        let (dlf, hier, gns) = match config.variant {
+            Variant::Cconv => (Some(DlfNet::init(config, device)), None, None),
+            Variant::Ascc | Variant::Nosym => (None, Some(HierNet::init(config, device)), None),
+            Variant::Gns => (None, None, Some(GnsNet::init(config, device))),
         };
         let net = Network {
             dlf,
             hier,
+            gns,
             config: config.clone(),
             skips: Skips::default(),
             chunk_rows: None,
@@ -97,10 +103,11 @@ impl Network {
         graph.reduce_flat_axes = self.skips.flat_axes;
         graph.chunk_rows = self.chunk_rows;
         graph.finder = self.finder;
-        match (&self.dlf, &self.hier) {
-            (Some(n), _) => n.forward(&self.config, &self.skips, input, graph),
-            (None, Some(n)) => n.forward(&self.config, &self.skips, input, graph),
-            (None, None) => Err(NetworkError::Input("the network has no layers".into())),
+        match (&self.dlf, &self.hier, &self.gns) {
+            (Some(n), _, _) => n.forward(&self.config, &self.skips, input, graph),
+            (None, Some(n), _) => n.forward(&self.config, &self.skips, input, graph),
+            (None, None, Some(n)) => n.forward(&self.config, &self.skips, input, graph),
+            (None, None, None) => Err(NetworkError::Input("the network has no layers".into())),
         }
     }
 }
@@ -192,6 +199,7 @@ mod tests {
             boundary: wall,
             normals,
             gravity: net.config.gravity,
+            history: None,
         };
         let out = net.correction(&input, &mut g).unwrap();
         (host_points(out.correction), g.num_lists())
@@ -273,6 +281,7 @@ mod tests {
                     boundary: &wall,
                     normals: &normals,
                     gravity: net.config.gravity,
+                    history: None,
                 };
                 let mut graph = StepGraph::new(&ad);
                 let dx = net.correction(&input, &mut graph).unwrap().correction;
@@ -318,6 +327,7 @@ mod tests {
             boundary: &[],
             normals: &[],
             gravity: [0.0; 3],
+            history: None,
         };
         let work = net.correction(&input, &mut StepGraph::new(&d)).unwrap().work;
         let dlf = net.dlf.as_ref().unwrap();
@@ -417,6 +427,7 @@ mod tests {
                 boundary: wall,
                 normals,
                 gravity: net.config.gravity,
+                history: None,
             };
             let out = net.correction(&input, &mut g).unwrap();
             (host_points(out.correction), out.level_counts, out.levels_used)

@@ -185,6 +185,11 @@ pub struct TrainSection {
     /// σ of the Gaussian jitter on input positions, metres.
     #[serde(default = "d_jitter")]
     pub jitter: f32,
+    /// σ of GNS's random-walk noise on the input velocities, m/s (0: none, the default): the
+    /// C velocities a sample starts from (the current one and the history) get the running sum
+    /// of C draws of σ/√C each, oldest first, so that the current one's noise has σ.
+    #[serde(default)]
+    pub velocity_noise: f32,
     /// How each training scene is rotated: `"none"`, `"gravity_axis"` (the paper's 3D
     /// augmentation), `"any"` or `"cube"` ([`SceneRotation`]).
     #[serde(default)]
@@ -494,7 +499,11 @@ impl TrainConfig {
                 return Err(format!("{key}: must be positive and finite, got {v}"));
             }
         }
-        for (key, v) in [("train.neighbor_scale", t.neighbor_scale), ("train.jitter", t.jitter as f64)] {
+        for (key, v) in [
+            ("train.neighbor_scale", t.neighbor_scale),
+            ("train.jitter", t.jitter as f64),
+            ("train.velocity_noise", t.velocity_noise as f64),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{key}: must be zero or positive and finite, got {v}"));
             }

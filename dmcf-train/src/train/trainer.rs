@@ -16,6 +16,7 @@ use anyhow::{bail, Context, Result};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
+use dmcf_core::network::gns::{Statistics, StatisticsSums};
 use dmcf_core::network::rotation::{rotate_points, Rotation};
 use dmcf_core::simulator::rollout;
 use dmcf_core::Network;
@@ -30,7 +31,7 @@ use crate::train::config::TrainConfig;
 use crate::train::dataset::{read_split, SceneData};
 use crate::train::run_files::{archive_previous_run, step_checkpoint_name, trim_log, LOG_FILE};
 use crate::train::schedule::{learning_rate, warmup_max, window};
-use crate::train::unroll::{unroll, UnrollSettings};
+use crate::train::unroll::{unroll, State, UnrollSettings};
 use dmcf_core::device::BackendKind;
 
 /// What one optimiser step did.
@@ -57,6 +58,9 @@ struct SamplePlan {
     rotation: Rotation,
     /// Jitter draws, one per particle and active axis (empty: no jitter), metres.
     jitter: Vec<f32>,
+    /// Velocity-noise increments (`[train] velocity_noise`), per particle, per velocity (oldest
+    /// first) and active axis (empty: none), m/s.
+    velocity_noise: Vec<f32>,
 }
 
 /// A training run.
@@ -122,6 +126,39 @@ pub fn train_device(cfg: &TrainConfig) -> Result<Device> {
     Ok(crate::eval::eval_device(cfg)?.autodiff())
 }
 
+/// GNS's normalisation statistics of the training scenes (every frame), `dt` seconds apart.
+pub fn gns_statistics(train: &[SceneData], dt: f32) -> Statistics {
+    let mut sums = StatisticsSums::default();
+    for sd in train {
+        let pos: Vec<&[Point]> = sd.frames.iter().map(|f| f.pos.as_slice()).collect();
+        let vel: Vec<&[Point]> = sd.frames.iter().map(|f| f.vel.as_slice()).collect();
+        sums.add_scene(&pos, &vel, dt, sd.scene.gravity);
+    }
+    sums.statistics()
+}
+
+/// GNS's random-walk noise on the C velocities of `state` (`c` = C): `draws` holds, per particle,
+/// C increments per active axis, oldest velocity first; the velocity of age j (0 = current)
+/// gets the sum of the first C − j increments.
+fn add_velocity_noise(state: &mut State, draws: &[f32], c: usize, axes: &[usize]) {
+    let d = axes.len();
+    for (i, v) in state.vel.iter_mut().enumerate() {
+        let mine = &draws[i * c * d..(i + 1) * c * d];
+        for (k, &a) in axes.iter().enumerate() {
+            let mut walk = 0.0f32;
+            for step in 0..c {
+                walk += mine[step * d + k];
+                let age = c - 1 - step;
+                if age == 0 {
+                    v[a] += walk;
+                } else if let Some(h) = state.history.as_mut() {
+                    h[i * 3 * (c - 1) + 3 * (age - 1) + a] += walk;
+                }
+            }
+        }
+    }
+}
+
 fn adam() -> ModuleOptimizer {
     AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).with_epsilon(1e-6).init()
 }
@@ -180,9 +217,22 @@ impl Trainer {
                 check_init(&ck, &cfg, path)?;
                 model = ck.model(model)?;
             }
+            if cfg.model.variant == dmcf_core::Variant::Gns && cfg.train.init.is_none() {
+                let stats = gns_statistics(&train, cfg.model.dt);
+                model.gns.as_mut().expect("gns variant").set_statistics(&stats);
+            }
             archive_previous_run(&cfg.train.out)?;
         }
         Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device, worker_devices })
+    }
+
+    /// Velocities per sample the network reads, C: the current one and the history (GNS's
+    /// `velocities`; 1 for the other variants).
+    fn velocities(&self) -> usize {
+        match self.cfg.model.variant {
+            dmcf_core::Variant::Gns => self.cfg.model.gns().velocities,
+            _ => 1,
+        }
     }
 
     /// Scenes of the training set (`[data] dataset`'s `train/` and every `extra` one's).
@@ -214,7 +264,14 @@ impl Trainer {
             let axes = self.cfg.model.active_axes().len();
             jitter = (0..sd.frames[start].pos.len() * axes).map(|_| normal.sample(rng)).collect();
         }
-        Ok(SamplePlan { scene, warmup, start, rotation, jitter })
+        let mut velocity_noise = Vec::new();
+        if t.velocity_noise > 0.0 {
+            let c = self.velocities();
+            let normal = Normal::new(0.0f32, t.velocity_noise / (c as f32).sqrt()).expect("positive σ");
+            let axes = self.cfg.model.active_axes().len();
+            velocity_noise = (0..sd.frames[start].pos.len() * c * axes).map(|_| normal.sample(rng)).collect();
+        }
+        Ok(SamplePlan { scene, warmup, start, rotation, jitter, velocity_noise })
     }
 
     /// The loss of one batch element (`[1]`, weighted mean over its T frames) through `model`,
@@ -234,15 +291,18 @@ impl Trainer {
         let rot = |p: &[Point]| rotate_points(&plan.rotation, p);
         let truth = |offset: usize| rot(&sd.frames[start + offset].pos);
         let axes = self.cfg.model.active_axes();
-        let jitter = |pos: &mut [Point]| {
-            let mut noise = plan.jitter.iter();
-            if plan.jitter.is_empty() {
-                return;
-            }
-            for p in pos.iter_mut() {
-                for &a in axes {
-                    p[a] += *noise.next().expect("one draw per particle and axis");
+        let c = self.velocities();
+        let perturb = |state: &mut State| {
+            if !plan.jitter.is_empty() {
+                let mut noise = plan.jitter.iter();
+                for p in state.pos.iter_mut() {
+                    for &a in axes {
+                        p[a] += *noise.next().expect("one draw per particle and axis");
+                    }
                 }
+            }
+            if !plan.velocity_noise.is_empty() {
+                add_velocity_noise(state, &plan.velocity_noise, c, axes);
             }
         };
         let settings = UnrollSettings {
@@ -254,17 +314,21 @@ impl Trainer {
             targets: t.warmup_targets,
         };
         let label = format!("step {k}: scene {} from frame {start}", sd.name());
-        let u = unroll(
-            model,
-            inference,
-            &scene,
-            rot(&sd.frames[start].pos),
-            rot(&sd.frames[start].vel),
-            &truth,
-            jitter,
-            &settings,
-            &label,
-        )?;
+        let mut state = State::new(rot(&sd.frames[start].pos), rot(&sd.frames[start].vel));
+        if c > 1 {
+            // The velocities of the frames before the start, the first frame's where there are
+            // none (as a rollout from frame 0 starts).
+            let past: Vec<Vec<Point>> = (1..c).map(|j| rot(&sd.frames[start.saturating_sub(j)].vel)).collect();
+            let n = state.pos.len();
+            let mut h = Vec::with_capacity(n * 3 * (c - 1));
+            for i in 0..n {
+                for v in &past {
+                    h.extend_from_slice(&v[i]);
+                }
+            }
+            state.history = Some(h);
+        }
+        let u = unroll(model, inference, &scene, state, &truth, perturb, &settings, &label)?;
         Ok((u.loss, u.warm))
     }
 

@@ -6,7 +6,7 @@
 
 use anyhow::{Context, Result};
 use burn::prelude::*;
-use dmcf_core::simulator::{first_non_finite, host_points, step, tensor_points, Scene};
+use dmcf_core::simulator::{first_non_finite, host_points, step_with_history, tensor_points, Scene};
 use dmcf_core::Network;
 use dmcf_core::Point;
 use dmcf_data::metrics::max_density_deviation;
@@ -91,6 +91,30 @@ impl UnrolledStep {
     }
 }
 
+/// The state a sample starts from: positions (metres) and velocities (m/s) `[N, 3]`, and for a
+/// network that reads past velocities (GNS) the `C − 1` before `vel`, `[N, 3·(C − 1)]` row-major,
+/// most recent first.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct State {
+    pub pos: Vec<Point>,
+    pub vel: Vec<Point>,
+    pub history: Option<Vec<f32>>,
+}
+
+impl State {
+    /// A state without a history.
+    pub fn new(pos: Vec<Point>, vel: Vec<Point>) -> Self {
+        State { pos, vel, history: None }
+    }
+
+    fn history_tensor(&self, device: &Device) -> Option<Tensor<2>> {
+        self.history.as_ref().map(|h| {
+            let n = self.pos.len();
+            Tensor::from_data(burn::tensor::TensorData::new(h.clone(), [n, h.len() / n.max(1)]), device)
+        })
+    }
+}
+
 /// A sample's loss with what led to it.
 pub struct Unrolled {
     /// `[1]`: the weighted mean of the unrolled steps' losses, with the autodiff graph.
@@ -100,24 +124,24 @@ pub struct Unrolled {
     pub steps: Vec<UnrolledStep>,
 }
 
-/// The loss of one sample through `model`, starting from the ground-truth state `(pos, vel)`
-/// of the start frame. `truth(k)` is the ground-truth positions `k` frames after the start;
-/// `inference` (the model without autodiff) runs the warm-up; `jitter` perturbs the positions
-/// the unroll starts from (after the warm-up). `label` names the sample in errors.
+/// The loss of one sample through `model`, starting from the ground-truth state `start` of the
+/// start frame. `truth(k)` is the ground-truth positions `k` frames after the start;
+/// `inference` (the model without autodiff) runs the warm-up; `perturb` changes the state the
+/// unroll starts from (after the warm-up: the positions' jitter, the velocities' noise). `label`
+/// names the sample in errors.
 #[allow(clippy::too_many_arguments)]
 pub fn unroll(
     model: &Network,
     inference: &Network,
     scene: &Scene,
-    pos: Vec<Point>,
-    vel: Vec<Point>,
+    start: State,
     truth: &dyn Fn(usize) -> Vec<Point>,
-    jitter: impl FnOnce(&mut [Point]),
+    perturb: impl FnOnce(&mut State),
     s: &UnrollSettings,
     label: &str,
 ) -> Result<Unrolled> {
     anyhow::ensure!(!s.weights.is_empty(), "{label}: the unroll needs at least one step (T ≥ 1)");
-    let (mut pos, mut vel) = (pos, vel);
+    let mut state = start;
     let dev_inner = model.device();
     let dev = dev_inner.clone().autodiff();
 
@@ -126,8 +150,15 @@ pub fn unroll(
     let mut returned = 0;
     let mut last_err = f64::INFINITY;
     for p in 0..s.warmup {
-        let st = step(inference, scene, tensor_points(&pos, &dev_inner), tensor_points(&vel, &dev_inner), p)
-            .with_context(|| format!("warm-up of {label} at step {p}"))?;
+        let st = step_with_history(
+            inference,
+            scene,
+            tensor_points(&state.pos, &dev_inner),
+            tensor_points(&state.vel, &dev_inner),
+            state.history_tensor(&dev_inner),
+            p,
+        )
+        .with_context(|| format!("warm-up of {label} at step {p}"))?;
         let next = host_points(st.pos);
         let compared = match s.targets {
             WarmupTargets::After => p + 1,
@@ -140,8 +171,9 @@ pub fn unroll(
             // The original breaks before taking the state: it stays at p steps, returned p.
             break;
         }
-        pos = next;
-        vel = host_points(st.vel);
+        state.pos = next;
+        state.vel = host_points(st.vel);
+        state.history = st.output.next_history.map(dmcf_core::device::host_f32);
         warm = p + 1;
         if rising {
             break;
@@ -153,16 +185,17 @@ pub fn unroll(
         WarmupTargets::Dmcf => returned + 1,
     };
 
-    jitter(&mut pos);
+    perturb(&mut state);
 
     // T steps with gradients.
-    let mut p = tensor_points(&pos, &dev);
-    let mut v = tensor_points(&vel, &dev);
+    let mut p = tensor_points(&state.pos, &dev);
+    let mut v = tensor_points(&state.vel, &dev);
+    let mut h = state.history_tensor(&dev);
     let mut total: Option<Tensor<1>> = None;
     let mut steps = Vec::with_capacity(s.weights.len());
     for (t, &w) in s.weights.iter().enumerate() {
         let target = first_target + t;
-        let st = step(model, scene, p, v, t).with_context(|| format!("{label}: unrolled step {t}"))?;
+        let st = step_with_history(model, scene, p, v, h, t).with_context(|| format!("{label}: unrolled step {t}"))?;
         let y = tensor_points(&truth(target), &dev);
         let l = frame_loss(
             st.pos.clone(),
@@ -186,6 +219,7 @@ pub fn unroll(
         });
         p = st.pos;
         v = st.vel;
+        h = st.output.next_history;
     }
     let wsum: f64 = s.weights.iter().sum();
     let loss = total.expect("T ≥ 1").div_scalar(wsum);
@@ -233,7 +267,8 @@ mod tests {
         let weights = [1.0, 1.0];
         let run = |warmup: usize, targets: WarmupTargets, max_density_error: f64| {
             let s = settings(&weights, warmup, targets, max_density_error);
-            let u = unroll(&net, &inference, &scene, pos.clone(), vel.clone(), &truth, |_| {}, &s, "column").unwrap();
+            let start = State::new(pos.clone(), vel.clone());
+            let u = unroll(&net, &inference, &scene, start, &truth, |_| {}, &s, "column").unwrap();
             (u.warm, u.steps.iter().map(|s| s.target).collect::<Vec<_>>())
         };
         // No warm-up: both rules compare step t with frame t + 1.
@@ -252,10 +287,18 @@ mod tests {
         let cfg = NetworkConfig::preset(Preset::Column1d);
         let net = Network::init_seeded(&cfg, &dev, 3);
         let s = settings(&[], 0, WarmupTargets::After, 0.1);
-        let e =
-            unroll(&net, &net.valid(), &Scene::default(), vec![[0.0; 3]], vec![[0.0; 3]], &|_| vec![], |_| {}, &s, "x")
-                .err()
-                .unwrap();
+        let e = unroll(
+            &net,
+            &net.valid(),
+            &Scene::default(),
+            State::new(vec![[0.0; 3]], vec![[0.0; 3]]),
+            &|_| vec![],
+            |_| {},
+            &s,
+            "x",
+        )
+        .err()
+        .unwrap();
         assert!(e.to_string().contains("T ≥ 1"), "{e}");
     }
 }
