@@ -2,6 +2,12 @@
 //! and the number of frames; every scene is simulated with the reference solver and written as
 //! `<out>/<split>/sim_<index>_00.msgpack.zst`, next to a `manifest.json` with everything needed
 //! to reproduce the run. Scenes run in parallel; a scene whose file exists is skipped (resume).
+//!
+//! A job split over R workers ([`Shard`]: `--shard K/R`, or MPI ranks) gives each its scenes
+//! (index mod R = K); every scene depends on (seed, index) only, so the dataset is the same
+//! bytes. While scenes are missing the manifest's content sits in `manifest.partial.json`
+//! (checked against the config of every run, as the manifest is); `manifest.json` is written
+//! once the last scene exists, by whichever run sees that.
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +18,7 @@ use crate::error::DataError;
 use crate::format::{Boundary, Frame};
 use crate::io::{write_atomic, write_frames};
 use crate::scenes::Family;
+use crate::shard::Shard;
 use crate::sph::{Solver, SolverError};
 
 /// Scenes per split.
@@ -228,11 +235,41 @@ fn check_existing(manifest_path: &Path, cfg: &GenerateConfig) -> Result<(), Gene
     }
 }
 
+/// What one run of [`generate_shard`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GenerateReport {
+    /// Scenes this run wrote.
+    pub written: usize,
+    /// Scenes of its shard that already existed.
+    pub present: usize,
+    /// Scenes of the whole dataset still missing after this run (other shards').
+    pub missing: usize,
+}
+
 /// Generates the dataset of `cfg`; returns the number of scenes written (skipped ones excluded).
 pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, GenerateError> {
-    let out = &cfg.dataset.out;
+    Ok(generate_shard(cfg, Shard::WHOLE, show_progress)?.written)
+}
+
+/// Every scene of the dataset: (split, global index, file).
+fn scene_files(cfg: &GenerateConfig) -> Vec<(String, usize, PathBuf)> {
+    // Scene indices are global over the splits so that every scene of a dataset differs.
+    let s = &cfg.dataset.splits;
+    let mut jobs = Vec::new();
+    let mut next = 0;
+    for (split, count) in [("train", s.train), ("valid", s.valid), ("test", s.test)] {
+        for _ in 0..count {
+            let path = cfg.dataset.out.join(split).join(format!("sim_{next:04}_00.msgpack.zst"));
+            jobs.push((split.to_string(), next, path));
+            next += 1;
+        }
+    }
+    jobs
+}
+
+fn manifest_of(cfg: &GenerateConfig) -> Manifest {
     let family = &cfg.family;
-    let manifest = Manifest {
+    Manifest {
         generator: format!("dmcf-data {}", env!("CARGO_PKG_VERSION")),
         dims: family.dims(),
         dt: family.frame_dt(),
@@ -240,29 +277,49 @@ pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, Gene
         gravity_mode: if family.varies_gravity() { "varied" } else { "fixed" }.into(),
         seed: cfg.dataset.seed,
         config: cfg.clone(),
-    };
-    let manifest_path = out.join("manifest.json");
-    check_existing(&manifest_path, cfg)?;
-    write_atomic(&manifest_path, serde_json::to_string_pretty(&manifest).expect("manifest serialises").as_bytes())?;
-
-    // Scene indices are global over the splits so that every scene of a dataset differs.
-    let s = &cfg.dataset.splits;
-    let mut jobs: Vec<(String, usize)> = Vec::new();
-    let mut next = 0;
-    for (split, count) in [("train", s.train), ("valid", s.valid), ("test", s.test)] {
-        for _ in 0..count {
-            jobs.push((split.to_string(), next));
-            next += 1;
-        }
     }
-    let todo: Vec<(String, usize, PathBuf)> = jobs
-        .into_iter()
-        .map(|(split, i)| {
-            let path = out.join(&split).join(format!("sim_{i:04}_00.msgpack.zst"));
-            (split, i, path)
-        })
-        .filter(|(_, _, p)| !p.exists())
-        .collect();
+}
+
+/// `manifest.json` once every scene of `cfg` exists (and `manifest.partial.json` removed);
+/// returns the scenes still missing (0: the manifest is written).
+pub fn finish_manifest(cfg: &GenerateConfig) -> Result<usize, GenerateError> {
+    let out = &cfg.dataset.out;
+    let missing = scene_files(cfg).iter().filter(|(_, _, p)| !p.exists()).count();
+    if missing > 0 {
+        return Ok(missing);
+    }
+    let text = serde_json::to_string_pretty(&manifest_of(cfg)).expect("manifest serialises");
+    write_atomic(&out.join("manifest.json"), text.as_bytes())?;
+    let partial = out.join(PARTIAL);
+    match std::fs::remove_file(&partial) {
+        // Another shard that finished at the same time removed it.
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(DataError::io(&partial, e).into()),
+        _ => {}
+    }
+    Ok(0)
+}
+
+/// The manifest of a dataset still being generated.
+const PARTIAL: &str = "manifest.partial.json";
+
+/// Generates the scenes of `shard` of the dataset of `cfg` (skipping those that exist), then the
+/// manifest if the dataset is complete.
+pub fn generate_shard(
+    cfg: &GenerateConfig,
+    shard: Shard,
+    show_progress: bool,
+) -> Result<GenerateReport, GenerateError> {
+    let out = &cfg.dataset.out;
+    let family = &cfg.family;
+    check_existing(&out.join("manifest.json"), cfg)?;
+    check_existing(&out.join(PARTIAL), cfg)?;
+    let all = scene_files(cfg);
+    let mine: Vec<&(String, usize, PathBuf)> = all.iter().filter(|(_, i, _)| shard.owns(*i)).collect();
+    let todo: Vec<&(String, usize, PathBuf)> = mine.iter().copied().filter(|(_, _, p)| !p.exists()).collect();
+    if !todo.is_empty() && !out.join("manifest.json").exists() {
+        let text = serde_json::to_string_pretty(&manifest_of(cfg)).expect("manifest serialises");
+        write_atomic(&out.join(PARTIAL), text.as_bytes())?;
+    }
     let bar = crate::progress::Progress::new(
         "generate",
         "scenes",
@@ -280,7 +337,8 @@ pub fn generate(cfg: &GenerateConfig, show_progress: bool) -> Result<usize, Gene
         Ok(())
     })?;
     bar.finish();
-    Ok(todo.len())
+    let missing = finish_manifest(cfg)?;
+    Ok(GenerateReport { written: todo.len(), present: mine.len() - todo.len(), missing })
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@ pub mod io;
 pub mod metrics;
 pub mod progress;
 pub mod scenes;
+pub mod shard;
 pub mod sph;
 pub mod stability;
 pub mod summary;

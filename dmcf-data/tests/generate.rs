@@ -123,3 +123,59 @@ fn gravity_mode_follows_the_config() {
     let (m, g) = mode(&format!("{}{o2}", head("fixed2d")), "fixed2d");
     assert_eq!((m.as_str(), g.map(|g| g[1])), ("fixed", Some(-9.81)));
 }
+
+/// Every file of a directory tree, relative path → bytes.
+fn tree(dir: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(p.strip_prefix(dir).unwrap().display().to_string(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// Shards 0/2 and 1/2, run one after the other (as two array jobs would), give the dataset of one
+/// run byte for byte; until the last scene exists there is only `manifest.partial.json`, and a
+/// shard run again writes nothing.
+#[test]
+fn sharded_generation_gives_the_same_bytes() {
+    use dmcf_data::generate::generate_shard;
+    use dmcf_data::shard::Shard;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = GenerateConfig::from_file(&write_config(dir.path(), QUICK)).unwrap();
+    generate(&cfg, false).unwrap();
+    let whole = tree(&dir.path().join("ds"));
+    assert_eq!(whole.len(), 6, "5 scenes and the manifest: {:?}", whole.keys());
+
+    // The same config (its manifest records the output directory), generated again in shards.
+    std::fs::remove_dir_all(&cfg.dataset.out).unwrap();
+    let sharded = cfg.clone();
+    let first = generate_shard(&sharded, "1/2".parse::<Shard>().unwrap(), false).unwrap();
+    assert_eq!((first.written, first.present, first.missing), (2, 0, 3));
+    assert!(!sharded.dataset.out.join("manifest.json").exists());
+    assert!(sharded.dataset.out.join("manifest.partial.json").exists());
+    let rerun = generate_shard(&sharded, "1/2".parse().unwrap(), false).unwrap();
+    assert_eq!((rerun.written, rerun.present, rerun.missing), (0, 2, 3));
+    let last = generate_shard(&sharded, "0/2".parse().unwrap(), false).unwrap();
+    assert_eq!((last.written, last.missing), (3, 0));
+    let again = tree(&sharded.dataset.out);
+    assert_eq!(again.keys().collect::<Vec<_>>(), whole.keys().collect::<Vec<_>>());
+    for (name, bytes) in &whole {
+        assert!(&again[name] == bytes, "{name} differs");
+    }
+
+    // A shard of another config is refused while the dataset is partial, as when it is whole.
+    let mut other = sharded.clone();
+    other.dataset.out = dir.path().join("partial");
+    generate_shard(&other, "0/3".parse().unwrap(), false).unwrap();
+    other.dataset.seed += 1;
+    let e = generate_shard(&other, "1/3".parse().unwrap(), false).unwrap_err();
+    assert!(matches!(e, GenerateError::OtherConfig { .. }), "{e}");
+}

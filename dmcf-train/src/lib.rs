@@ -11,6 +11,7 @@
 
 pub mod arg_values;
 pub mod cli;
+pub mod cluster;
 pub mod diagnostics;
 pub mod eval;
 pub mod interrupt;

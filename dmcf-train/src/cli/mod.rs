@@ -103,13 +103,34 @@ pub fn main() -> Result<()> {
     if matches!(cli.command, Command::Train(_) | Command::Rollout(_)) {
         crate::interrupt::install();
     }
-    match cli.command {
+    // Under `mpirun` (feature `mpi`), train and generate run as one rank of the job.
+    #[cfg(feature = "mpi")]
+    let mpi =
+        matches!(cli.command, Command::Train(_) | Command::Generate(_)).then(crate::cluster::mpi_world::init).flatten();
+    #[cfg(feature = "mpi")]
+    let group: Option<std::sync::Arc<dyn crate::cluster::Collective>> =
+        mpi.as_ref().map(|(_, w)| std::sync::Arc::new(*w) as std::sync::Arc<dyn crate::cluster::Collective>);
+    #[cfg(not(feature = "mpi"))]
+    let group: Option<std::sync::Arc<dyn crate::cluster::Collective>> = None;
+    let result = run_command(cli.command, group.clone());
+    if let (Err(e), Some(g)) = (&result, &group) {
+        if g.size() > 1 {
+            // The other ranks may wait in a collective for this one: end the whole job.
+            eprintln!("error on rank {} of {}: {e:#}", g.rank(), g.size());
+            g.abort(1);
+        }
+    }
+    result
+}
+
+fn run_command(command: Command, group: Option<std::sync::Arc<dyn crate::cluster::Collective>>) -> Result<()> {
+    match command {
         Command::Demo(args) => demo::run(&args),
-        Command::Generate(args) => generate::run(&args),
+        Command::Generate(args) => generate::run(&args, group.as_deref()),
         Command::Inspect(args) => inspect::run(&args),
         Command::Compare(args) => compare::run(&args),
         Command::Vtk(args) => vtk::run(&args),
-        Command::Train(args) => train::run(&args),
+        Command::Train(args) => train::run(&args, group),
         Command::Eval(args) => eval::run(&args),
         Command::Rollout(args) => rollout::run(&args),
         Command::Stress(args) => stress::run(&args),

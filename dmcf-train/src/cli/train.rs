@@ -3,8 +3,11 @@
 
 use std::path::PathBuf;
 
+use std::sync::Arc;
+
 use anyhow::Result;
 
+use crate::cluster::Collective;
 use crate::eval::{evaluate, load_network, print_report};
 use crate::train::config::TrainConfig;
 use crate::train::trainer::Trainer;
@@ -24,13 +27,25 @@ pub struct TrainArgs {
     pub no_eval: bool,
 }
 
-/// Runs `dmcf train`.
-pub fn run(args: &TrainArgs) -> Result<()> {
+/// Runs `dmcf train`, as one process of `group` when given (MPI ranks: each computes its share
+/// of every batch; rank 0 generates missing data, logs, validates, saves and evaluates).
+pub fn run(args: &TrainArgs, group: Option<Arc<dyn Collective>>) -> Result<()> {
     let cfg = TrainConfig::from_command_line(&args.config, &args.overrides.set)?;
-    crate::train::dataset::ensure_dataset(&cfg)?;
-    let mut trainer = Trainer::new(cfg.clone(), args.resume)?;
+    let lead = group.as_ref().is_none_or(|g| g.rank() == 0);
+    if lead {
+        crate::train::dataset::ensure_dataset(&cfg)?;
+    }
+    if let Some(g) = &group {
+        g.barrier();
+    }
+    let mut trainer = Trainer::new_in(cfg.clone(), args.resume, group.clone())?;
+    if !lead {
+        trainer.run(None, false)?;
+        return Ok(());
+    }
+    let ranks = group.as_ref().map_or(String::new(), |g| format!(" on {} ranks", g.size()));
     println!(
-        "training {:?} ({} parameters) for {} steps on {} ({} training scenes) → {}",
+        "training {:?} ({} parameters) for {} steps{ranks} on {} ({} training scenes) → {}",
         cfg.model.variant,
         burn::module::Module::num_params(&trainer.model),
         cfg.train.steps,

@@ -1,6 +1,7 @@
 //! Training: the TOML config, the schedules, the loss of one unrolled sample, the datasets, the
 //! checkpoints, the trainer itself and parameter averaging.
 
+pub mod allreduce;
 pub mod augment;
 pub mod average;
 pub mod checkpoint;

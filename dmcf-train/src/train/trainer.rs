@@ -10,6 +10,7 @@
 use dmcf_core::Point;
 use std::io::Write;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -25,6 +26,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use crate::cluster::Collective;
+use crate::train::allreduce::sum_step;
 use crate::train::augment::{draw_rotation, rotate_scene};
 use crate::train::checkpoint::{self, CheckpointMeta};
 use crate::train::config::TrainConfig;
@@ -75,6 +78,12 @@ pub struct Trainer {
     device: Device,
     /// Autodiff devices of the data-parallel workers (`[train] devices`); empty: `device`.
     worker_devices: Vec<Device>,
+    /// The processes training together (MPI ranks), `None`: this one alone. Rank r takes the
+    /// batch elements b with b mod R = r; rank 0 alone writes the log, validates and saves.
+    group: Option<Arc<dyn Collective>>,
+    /// Ctrl-C was pressed here (or, in a group, on any process) during the last step: every
+    /// process stops after the same step.
+    stop: bool,
 }
 
 /// `[model]` keys that change what the parameters are fed, not which parameters there are: a
@@ -166,6 +175,13 @@ fn adam() -> ModuleOptimizer {
 impl Trainer {
     /// A fresh run (or, with `resume`, continuing from `out/last.ckpt`).
     pub fn new(cfg: TrainConfig, resume: bool) -> Result<Self> {
+        Self::new_in(cfg, resume, None)
+    }
+
+    /// [`Trainer::new`] as one process of `group` (every process with the same config: they
+    /// start from the same weights or the same checkpoint).
+    pub fn new_in(cfg: TrainConfig, resume: bool, group: Option<Arc<dyn Collective>>) -> Result<Self> {
+        let lead = group.as_ref().is_none_or(|g| g.rank() == 0);
         let device = train_device(&cfg)?;
         let worker_devices = cfg
             .train
@@ -210,7 +226,9 @@ impl Trainer {
             optim = ck.optimizer(optim)?;
             step = ck.meta.step;
             best_valid = ck.meta.best_valid;
-            trim_log(&cfg.train.out.join(LOG_FILE), step)?;
+            if lead {
+                trim_log(&cfg.train.out.join(LOG_FILE), step)?;
+            }
         } else {
             if let Some(path) = &cfg.train.init {
                 let ck = checkpoint::load(path).with_context(|| format!("{}: train.init", cfg.file.display()))?;
@@ -221,9 +239,11 @@ impl Trainer {
                 let stats = gns_statistics(&train, cfg.model.dt);
                 model.gns.as_mut().expect("gns variant").set_statistics(&stats);
             }
-            archive_previous_run(&cfg.train.out)?;
+            if lead {
+                archive_previous_run(&cfg.train.out)?;
+            }
         }
-        Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device, worker_devices })
+        Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device, worker_devices, group, stop: false })
     }
 
     /// Velocities per sample the network reads, C: the current one and the history (GNS's
@@ -378,10 +398,15 @@ impl Trainer {
         let (len, weights) = window(&t, k);
         let wmax = warmup_max(&t, k);
         let lr = learning_rate(&t, k);
-        let plans = (0..t.batch).map(|_| self.plan_sample(&mut rng, len, wmax)).collect::<Result<Vec<_>>>()?;
-        let workers = t.workers.min(t.batch);
-        let (value, grads, warm_sum) = if workers == 1 && self.worker_devices.is_empty() {
-            self.part_gradients(&self.model, &plans.iter().collect::<Vec<_>>(), k, &weights)?
+        let all = (0..t.batch).map(|_| self.plan_sample(&mut rng, len, wmax)).collect::<Result<Vec<_>>>()?;
+        // This process's share of the batch (all of it alone).
+        let (rank, ranks) = self.group.as_ref().map_or((0, 1), |g| (g.rank(), g.size()));
+        let plans: Vec<&SamplePlan> = all.iter().skip(rank).step_by(ranks).collect();
+        let workers = t.workers.min(plans.len());
+        let (value, grads, warm_sum) = if plans.is_empty() {
+            (0.0, GradientsParams::new(), 0)
+        } else if workers == 1 && self.worker_devices.is_empty() {
+            self.part_gradients(&self.model, &plans, k, &weights)?
         } else {
             // Data parallel: element b goes to worker b mod W. Each worker forks the model (new
             // autodiff leaves, same parameter ids), so its graph is its own and the backward
@@ -389,7 +414,7 @@ impl Trainer {
             // `[train] devices`, worker w's replica lives on devices[w mod len], and its
             // gradients come back to the model's device before the sum.
             let parts: Vec<Vec<&SamplePlan>> =
-                (0..workers).map(|w| plans.iter().skip(w).step_by(workers).collect()).collect();
+                (0..workers).map(|w| plans.iter().skip(w).step_by(workers).copied().collect()).collect();
             let this: &Trainer = self;
             let results: Vec<Result<(f64, GradientsParams, usize)>> = std::thread::scope(|scope| {
                 let handles: Vec<_> = parts
@@ -423,6 +448,12 @@ impl Trainer {
             }
             (value, acc.grads(), warm)
         };
+        let stop = crate::interrupt::requested();
+        let (value, grads, warm_sum, stop) = match &self.group {
+            Some(g) if g.size() > 1 => sum_step(&self.model, (value, grads, warm_sum, stop), g.as_ref()),
+            _ => (value, grads, warm_sum, stop),
+        };
+        self.stop = stop;
         self.model = self.optim.step(lr, self.model.clone(), grads);
         self.step += 1;
         Ok(StepLog {
@@ -486,18 +517,26 @@ impl Trainer {
     pub fn run(&mut self, until: Option<usize>, show_progress: bool) -> Result<PathBuf> {
         let end = until.unwrap_or(self.cfg.train.steps).min(self.cfg.train.steps);
         let out = self.cfg.train.out.clone();
+        // Rank 0 of a group writes; the others only compute their share of each step.
+        let lead = self.group.as_ref().is_none_or(|g| g.rank() == 0);
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let log_path = out.join(LOG_FILE);
-        let mut log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&log_path)
-            .with_context(|| format!("opening {}", log_path.display()))?;
+        let mut log: Box<dyn Write> = if lead {
+            Box::new(
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&log_path)
+                    .with_context(|| format!("opening {}", log_path.display()))?,
+            )
+        } else {
+            Box::new(std::io::sink())
+        };
         let bar = dmcf_data::progress::Progress::new(
             "train",
             "steps",
             end as u64,
-            show_progress,
+            show_progress && lead,
             "{bar:30} {pos}/{len} {msg} ETA {eta}",
         );
         bar.set_position(self.step as u64);
@@ -517,6 +556,12 @@ impl Trainer {
             let mut rec = serde_json::to_value(&s)?;
             let last = self.step == end;
             let mut best = false;
+            if !lead {
+                if self.stop {
+                    bail!("interrupted after step {}: rank 0 saved the checkpoint", self.step);
+                }
+                continue;
+            }
             if self.cfg.train.validate_every > 0 && (self.step % self.cfg.train.validate_every == 0 || last) {
                 if let Some(v) = self.validate()? {
                     rec["valid_mean_distance"] = v.into();
@@ -532,7 +577,7 @@ impl Trainer {
             } else if best {
                 checkpoint::save(&out.join("best.ckpt"), &self.meta(), &self.model, None)?;
             }
-            if crate::interrupt::requested() {
+            if self.stop {
                 bar.abandon();
                 if !(self.step % self.cfg.train.checkpoint_every == 0 || last) {
                     self.save(false)?;
@@ -545,7 +590,7 @@ impl Trainer {
             }
         }
         bar.finish();
-        if !out.join("best.ckpt").exists() {
+        if lead && !out.join("best.ckpt").exists() {
             checkpoint::save(&out.join("best.ckpt"), &self.meta(), &self.model, None)?;
         }
         Ok(out)

@@ -1,0 +1,109 @@
+//! Several processes under `mpirun --oversubscribe -np 2` on this machine (loopback only), with the
+//! `mpi` feature (`cargo test --features mpi --test mpi`, which `.ci/run` runs): sharded
+//! generation gives the bytes of one process, and 20 training steps on 2 ranks give the
+//! single-process losses and validations within 1e-6 relative.
+#![cfg(feature = "mpi")]
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use common::train_data::{assert_same_steps, config, dataset, log};
+
+/// `dmcf ARGS` on `ranks` processes (1: without mpirun), in `dir`; panics with its output if it fails.
+fn dmcf(ranks: usize, dir: &Path, args: &[&str]) -> String {
+    let bin = env!("CARGO_BIN_EXE_dmcf");
+    let mut cmd = if ranks == 1 {
+        Command::new(bin)
+    } else {
+        let mut c = Command::new("mpirun");
+        c.args(["--oversubscribe", "-np", &ranks.to_string()])
+            .args([
+                "--mca",
+                "btl",
+                "self,tcp",
+                "--mca",
+                "btl_tcp_if_include",
+                "lo",
+                "--mca",
+                "oob_tcp_if_include",
+                "lo",
+            ])
+            .arg(bin);
+        c
+    };
+    // CI runs as root, which Open MPI refuses unless told.
+    let out = cmd
+        .args(args)
+        .current_dir(dir)
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .expect("mpirun (Debian: openmpi-bin)");
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "dmcf {args:?} on {ranks} ranks failed:\n{text}");
+    text
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    for split in ["train", "valid", "test"] {
+        let mut names: Vec<_> = std::fs::read_dir(dir.join(split)).unwrap().map(|e| e.unwrap().path()).collect();
+        names.sort();
+        for p in names {
+            out.push((p.display().to_string(), std::fs::read(&p).unwrap()));
+        }
+    }
+    out.push(("manifest.json".into(), std::fs::read(dir.join("manifest.json")).unwrap()));
+    out
+}
+
+#[test]
+fn two_ranks_generate_the_bytes_of_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    std::fs::write(
+        dir.join("gen.toml"),
+        "[dataset]\nout = 'ds'\nseed = 5\nframes = 12\nsplits = { train = 3, valid = 1, test = 1 }\n\
+         [column1d]\nmax_particles = 6\n",
+    )
+    .unwrap();
+    dmcf(1, dir, &["generate", "gen.toml", "--quiet"]);
+    let one = files(&dir.join("ds"));
+    std::fs::remove_dir_all(dir.join("ds")).unwrap();
+    let text = dmcf(2, dir, &["generate", "gen.toml", "--quiet"]);
+    assert!(text.contains("shard 0/2") && text.contains("shard 1/2"), "{text}");
+    let two = files(&dir.join("ds"));
+    assert_eq!(one.len(), two.len());
+    for ((name, a), (_, b)) in one.iter().zip(&two) {
+        assert!(a == b, "{name} differs");
+    }
+    assert!(!dir.join("ds/manifest.partial.json").exists());
+}
+
+#[test]
+fn two_ranks_train_as_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    dataset(dir);
+    // Batch 2 with warm-up, a window change and validation: one sample per rank.
+    let sets = ["train.steps=20", "train.warmup_bounds=[8]", "train.window_bounds=[6]", "train.validate_every=5"];
+    for out in ["one", "two"] {
+        config(dir, out, &sets);
+    }
+    let with_sets = |cfg: &'static str| {
+        let mut a = vec!["train", cfg, "--no-eval"];
+        for s in &sets {
+            a.extend(["--set", s]);
+        }
+        a
+    };
+    dmcf(1, dir, &with_sets("one.toml"));
+    let text = dmcf(2, dir, &with_sets("two.toml"));
+    assert!(text.contains("on 2 ranks"), "{text}");
+    let (a, b) = (log(&dir.join("one/train.jsonl")), log(&dir.join("two/train.jsonl")));
+    assert_same_steps(&a, &b, 20, 1e-6);
+    assert!(a.iter().any(|r| r["warmup"].as_u64().unwrap() > 0));
+    assert!(dir.join("two/last.ckpt").exists() && dir.join("two/best.ckpt").exists());
+}
