@@ -59,13 +59,14 @@ pub struct Mlp {
 impl Mlp {
     /// `[R, input] → [R, output]`.
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let last = self.layers.len() - 1;
-        let mut x = x;
-        for (k, layer) in self.layers.iter().enumerate() {
-            x = layer.forward(x);
-            if k < last {
-                x = relu(x);
-            }
+        self.after_first(self.layers[0].forward(x))
+    }
+
+    /// The rest of the MLP from the first layer's output (before its activation).
+    fn after_first(&self, first: Tensor<2>) -> Tensor<2> {
+        let mut x = first;
+        for layer in &self.layers[1..] {
+            x = layer.forward(relu(x));
         }
         match &self.norm {
             Some(n) => n.forward(x),
@@ -99,20 +100,7 @@ impl Mlp {
         if let Some(b) = &first.bias {
             x = x + b.val().unsqueeze::<2>();
         }
-        let last = self.layers.len() - 1;
-        if last > 0 {
-            x = relu(x);
-        }
-        for (k, layer) in self.layers.iter().enumerate().skip(1) {
-            x = layer.forward(x);
-            if k < last {
-                x = relu(x);
-            }
-        }
-        match &self.norm {
-            Some(n) => n.forward(x),
-            None => x,
-        }
+        self.after_first(x)
     }
 }
 
