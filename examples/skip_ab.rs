@@ -78,6 +78,7 @@ fn main() -> anyhow::Result<()> {
             normals: &normals,
             gravity: f.grav.unwrap_or(cfg.gravity),
             history: None,
+            frame: None,
         };
         let t0 = Instant::now();
         let mut graph = StepGraph::new(&dev);

@@ -64,6 +64,7 @@ fn reproduces_the_original_rollout(backend: BackendKind) {
         normals: &scene.normals,
         gravity: scene.gravity,
         history: None,
+        frame: None,
     };
     let corr = net.correction(&input, &mut StepGraph::new(&dev)).unwrap().correction;
     let (_, want) = fx.f32("step1.pos_correction");

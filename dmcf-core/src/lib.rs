@@ -23,6 +23,7 @@ pub mod ascc;
 pub mod cconv;
 pub mod conv;
 pub mod device;
+pub mod domain;
 pub mod error;
 pub mod filter;
 pub mod graph;

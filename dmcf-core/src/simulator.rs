@@ -9,6 +9,7 @@ use crate::device::host_f32;
 use crate::graph::{GraphTimings, StepGraph};
 use crate::integrator::correct;
 use crate::neighbors::Point;
+use crate::network::frame::SceneFrame;
 use crate::network::{Network, NetworkError, StepInput, StepOutput};
 
 /// The static part of a scene: boundary particles and gravity.
@@ -77,6 +78,22 @@ pub fn step_with_history(
     history: Option<Tensor<2>>,
     step: usize,
 ) -> Result<Step, SimError> {
+    step_with_frame(network, scene, pos, vel, history, step, |_, _| None)
+}
+
+/// [`step_with_history`] of one process's part of a decomposed scene ([`crate::domain`]):
+/// `frame` is called once with the predicted state (x* host rows, v*), also when it is not
+/// finite, and returns what the network reads from the whole scene
+/// ([`StepInput::frame`]; `None`: the part is the whole).
+pub fn step_with_frame(
+    network: &Network,
+    scene: &Scene,
+    pos: Tensor<2>,
+    vel: Tensor<2>,
+    history: Option<Tensor<2>>,
+    step: usize,
+    frame: impl FnOnce(&[Point], &Tensor<2>) -> Option<SceneFrame>,
+) -> Result<Step, SimError> {
     let cfg = &network.config;
     if pos.dims()[0] == 0 {
         // Before any tensor op: GPU backends do not all take zero-row tensors.
@@ -89,6 +106,7 @@ pub fn step_with_history(
     let pos_star = host_points(pos_star_t.clone().detach());
     let host = t1.elapsed();
     let mut integrate = t1 - t0;
+    let frame = frame(&pos_star, &vel_star);
     if let Some(i) = first_non_finite(&pos_star) {
         return Err(SimError::NonFinite { step, particle: i, field: "predicted position", value: pos_star[i] });
     }
@@ -100,6 +118,7 @@ pub fn step_with_history(
         normals: &scene.normals,
         gravity: scene.gravity,
         history,
+        frame,
     };
     let output = network.correction(&input, &mut graph).map_err(|source| SimError::Network { step, source })?;
     let t2 = std::time::Instant::now();

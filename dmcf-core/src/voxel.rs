@@ -43,10 +43,16 @@ pub fn centroid(points: &[Point]) -> Point {
 /// Resamples `points` `[N, 3]` (metres) onto the lattice of `grid`; returns the sample points
 /// `[M, 3]`. Empty input gives an empty set.
 pub fn voxel_sample(points: &[Point], grid: &VoxelGrid) -> Vec<Point> {
+    let centre = if grid.centralize { centroid(points) } else { [0.0; 3] };
+    voxel_sample_about(points, grid, centre)
+}
+
+/// [`voxel_sample`] with the lattice about `centre` (used with `centralize`; the centroid of a
+/// whole scene of which `points` are a part, see [`crate::network::frame`]).
+pub fn voxel_sample_about(points: &[Point], grid: &VoxelGrid, centre: Point) -> Vec<Point> {
     if points.is_empty() {
         return Vec::new();
     }
-    let centre = if grid.centralize { centroid(points) } else { [0.0; 3] };
     let active: [bool; 3] = std::array::from_fn(|a| grid.voxel[a] >= MIN_VOXEL);
     let div: [f32; 3] = std::array::from_fn(|a| grid.voxel[a].max(MIN_VOXEL));
     let hyst: [f32; 3] = std::array::from_fn(|a| if active[a] { grid.hysteresis } else { 0.0 });

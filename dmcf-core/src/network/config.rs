@@ -375,6 +375,40 @@ impl NetworkConfig {
         self.radii.iter().copied().fold(self.output_radius(), f32::max)
     }
 
+    /// How far the points one fluid row's correction depends on can lie from it along any axis,
+    /// metres: the radii of the longest chain of layers its output reads through, plus, with
+    /// coarse levels, the reach of a coarse node's existence ((1 + hysteresis) voxels of the
+    /// coarsest level: the points that mark a node lie that close to it). A decomposed scene
+    /// whose parts carry this much of their neighbours' particles computes every owned row as
+    /// the whole scene does ([`crate::domain`]).
+    pub fn receptive_field(&self) -> f32 {
+        let r0 = self.radii[0];
+        match self.variant {
+            // Layer 0 and each further layer read within r0.
+            Variant::Cconv => self.channels.len() as f32 * r0,
+            // Each message-passing step reaches one edge (R = r0) further.
+            Variant::Gns => self.gns().message_passing as f32 * r0,
+            Variant::Ascc | Variant::Nosym => {
+                let hidden: f32 = (1..self.channels.len())
+                    .map(|layer| {
+                        let levels = |l: usize| self.channels[l].len();
+                        (0..levels(layer))
+                            .flat_map(|o| (0..levels(layer - 1)).map(move |i| (o, i)))
+                            .map(|(o, i)| self.radii[o.max(i)])
+                            .fold(0.0, f32::max)
+                    })
+                    .sum();
+                let coarse = self
+                    .strides
+                    .iter()
+                    .skip(1)
+                    .map(|&s| (1.0 + self.hysteresis) * s as f32 * self.voxel_size.iter().copied().fold(0.0, f32::max))
+                    .fold(0.0, f32::max);
+                r0 + hidden + self.output_radius() + coarse
+            }
+        }
+    }
+
     /// Boundary margin around the fluid bbox (default `2 · widest_radius()`).
     pub fn margin(&self) -> f32 {
         self.boundary_margin.unwrap_or(2.0 * self.widest_radius())

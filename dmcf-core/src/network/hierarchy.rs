@@ -24,7 +24,7 @@ use crate::network::rotation::{mean_row, normalising_rotation, rotate_points, ro
 use crate::network::skips::Skips;
 use crate::network::work::Work;
 use crate::network::{boundary_feature_tensor, hidden_conv_config, scale_output};
-use crate::voxel::{voxel_sample, VoxelGrid};
+use crate::voxel::{voxel_sample, voxel_sample_about, VoxelGrid};
 
 /// One hidden CConv: hierarchical layer (1-based), output level, input level.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -148,9 +148,17 @@ impl HierNet {
         let n = input.pos_star.len();
 
         // Rotation normalisation: gravity to −y (weightless: the configured frame).
+        // A part of a decomposed scene takes what depends on all of it from `input.frame`.
+        let frame = input.frame.as_ref();
+        if frame.is_some() && cfg.min_level_points > 0 {
+            return Err(NetworkError::Input(
+                "min_level_points needs every level's point count over the whole scene, which a part of a decomposed scene does not have: set it to 0".into(),
+            ));
+        }
+        let mean_velocity = || frame.map_or_else(|| mean_row(&input.vel_star), |f| f.mean_velocity);
         let rot = cfg
             .rotation_normalisation
-            .then(|| normalising_rotation(input.gravity, cfg.weightless_frame, || mean_row(&input.vel_star)))
+            .then(|| normalising_rotation(input.gravity, cfg.weightless_frame, mean_velocity))
             .filter(|r| !(skips.identity_rotation && r.is_identity()));
         let (pos, bnd, normals, vel) = match &rot {
             Some(r) => (
@@ -167,8 +175,13 @@ impl HierNet {
         };
 
         // Boundary particles near the fluid only.
-        let kept: Vec<usize> =
-            if cfg.boundary_filter { keep_near(&pos, &bnd, cfg.margin()) } else { (0..bnd.len()).collect() };
+        let kept: Vec<usize> = match (cfg.boundary_filter, frame) {
+            (false, _) => (0..bnd.len()).collect(),
+            (true, None) => keep_near(&pos, &bnd, cfg.margin()),
+            (true, Some(f)) => (0..bnd.len())
+                .filter(|&i| crate::network::frame::in_box(&bnd[i], &f.fluid_lo, &f.fluid_hi, cfg.margin()))
+                .collect(),
+        };
         let bnd: Vec<_> = kept.iter().map(|&i| bnd[i]).collect();
         let normals: Vec<_> = kept.iter().map(|&i| normals[i]).collect();
         let all: Vec<_> = pos.iter().chain(&bnd).copied().collect();
@@ -184,7 +197,10 @@ impl HierNet {
                 centralize: cfg.centralize,
                 pad: 0,
             };
-            let pts = voxel_sample(graph.set(levels[0]), &grid);
+            let pts = match frame {
+                Some(f) => voxel_sample_about(graph.set(levels[0]), &grid, f.centroid),
+                None => voxel_sample(graph.set(levels[0]), &grid),
+            };
             levels.push(graph.add_set(pts));
         }
         let level_counts: Vec<usize> = levels.iter().map(|&l| graph.set(l).len()).collect();

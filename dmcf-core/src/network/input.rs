@@ -22,6 +22,10 @@ pub struct StepInput<'a> {
     /// network that reads a history (GNS: C velocities); `None`: none kept (GNS then takes every
     /// past velocity as the current one). The other variants ignore it.
     pub history: Option<Tensor<2>>,
+    /// The whole scene's mean velocity, fluid box and level-0 centroid when this input is one
+    /// process's part of a decomposed scene ([`crate::domain`]); `None`: the input is the
+    /// whole scene, and the network takes them from it.
+    pub frame: Option<crate::network::frame::SceneFrame>,
 }
 
 /// The output of one network evaluation.

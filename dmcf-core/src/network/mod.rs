@@ -6,6 +6,7 @@
 pub mod average;
 pub mod config;
 pub mod dlf;
+pub mod frame;
 pub mod gns;
 pub mod hierarchy;
 pub mod import;
@@ -200,6 +201,7 @@ mod tests {
             normals,
             gravity: net.config.gravity,
             history: None,
+            frame: None,
         };
         let out = net.correction(&input, &mut g).unwrap();
         (host_points(out.correction), g.num_lists())
@@ -282,6 +284,7 @@ mod tests {
                     normals: &normals,
                     gravity: net.config.gravity,
                     history: None,
+                    frame: None,
                 };
                 let mut graph = StepGraph::new(&ad);
                 let dx = net.correction(&input, &mut graph).unwrap().correction;
@@ -328,6 +331,7 @@ mod tests {
             normals: &[],
             gravity: [0.0; 3],
             history: None,
+            frame: None,
         };
         let work = net.correction(&input, &mut StepGraph::new(&d)).unwrap().work;
         let dlf = net.dlf.as_ref().unwrap();
@@ -428,6 +432,7 @@ mod tests {
                 normals,
                 gravity: net.config.gravity,
                 history: None,
+                frame: None,
             };
             let out = net.correction(&input, &mut g).unwrap();
             (host_points(out.correction), out.level_counts, out.levels_used)

@@ -113,8 +113,17 @@ pub fn normalising_rotation(
 
 /// Mean of the rows of `[N, 3]` (N > 0), read to the host.
 pub fn mean_row(x: &Tensor<2>) -> [f32; 3] {
-    let m = crate::device::host_f32(x.clone().mean_dim(0));
-    [m[0], m[1], m[2]]
+    // Summed in f64 in row order, as the parts of a decomposed scene sum theirs
+    // (network::frame), so that one process and several take the same frame.
+    let v = crate::device::host_f32(x.clone());
+    let mut s = [0.0f64; 3];
+    for r in v.chunks_exact(3) {
+        for a in 0..3 {
+            s[a] += r[a] as f64;
+        }
+    }
+    let n = (v.len() / 3).max(1) as f64;
+    [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32]
 }
 
 /// Rotates host points.

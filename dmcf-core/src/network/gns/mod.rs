@@ -362,6 +362,7 @@ mod tests {
             gravity: net.config.gravity,
             history: with_history
                 .then(|| Tensor::from_data(TensorData::new(s.history.clone(), [s.pos_star.len(), 3 * (c - 1)]), &d)),
+            frame: None,
         };
         let out = net.correction(&input, &mut StepGraph::new(&d)).unwrap();
         (host_points(out.correction), out.next_history.map(host_f32))
@@ -492,6 +493,7 @@ mod tests {
                 normals: &normals,
                 gravity: net.config.gravity,
                 history: Some(history),
+                frame: None,
             };
             net.correction(&input, &mut StepGraph::new(&d)).unwrap().correction.div_scalar(cfg.dt * cfg.dt)
         };
@@ -579,6 +581,7 @@ mod tests {
             normals: &[],
             gravity: [0.0, -9.81, 0.0],
             history: None,
+            frame: None,
         };
         let out = net3.correction(&input, &mut StepGraph::new(&d)).unwrap();
         let dx = host_points(out.correction);

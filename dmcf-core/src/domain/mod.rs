@@ -1,0 +1,34 @@
+//! Domain-decomposed rollouts: a scene split into slabs of space, one per process, each process
+//! stepping the particles of its slab (docs/training.md, *Several machines*).
+//!
+//! Each step, every process sends the others the particles they need: those within the halo
+//! of their slab, where the halo is the network's receptive field
+//! ([`crate::network::NetworkConfig::receptive_field`]) plus twice the largest distance a
+//! particle moves in the predictor, so that every point an owned row reads is there. Particles
+//! that crossed into another slab move to its process in the same exchange. The hierarchical
+//! network's whole-scene quantities (mean velocity, fluid box, level-0 centroid) are summed over
+//! the processes ([`crate::network::frame`]). Every owned row is then computed as in one
+//! process, up to the order of float sums; the ASCC's pairs that straddle a cut are computed on
+//! both sides from the same inputs, so the total momentum changes by round-off only.
+//!
+//! The transport is [`Exchange`]: MPI in the `dmcf` binary (feature `mpi`), threads of one
+//! process in [`local::LocalGroup`] (tests, and a check on one machine).
+
+pub mod local;
+pub mod rollout;
+pub mod slabs;
+
+pub use crate::network::frame::Reduce;
+pub use local::LocalGroup;
+pub use rollout::{DomainError, Part};
+pub use slabs::Slabs;
+
+/// The processes of a decomposed scene, this one of them.
+pub trait Exchange: Reduce {
+    /// This process, from 0.
+    fn rank(&self) -> usize;
+    /// Processes in the group.
+    fn size(&self) -> usize;
+    /// Every process's `rows`, in rank order (this one's included); every process gets all.
+    fn all_gather(&self, rows: &[f64]) -> Vec<Vec<f64>>;
+}
