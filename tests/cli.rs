@@ -75,6 +75,7 @@ fn rollout_with_the_dlf_pretrained_config_reproduces_the_original() {
         viscosity: vec![0.01; n],
         grav: None,
         boundary: Some(dmcf_data::Boundary { pos: fx.points("box"), normals: fx.points("box_normals") }),
+        id: None,
     };
     dmcf_data::write_frames(&scene, &[frame]).unwrap();
     let out = tmp.path().join("out");

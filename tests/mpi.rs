@@ -1,7 +1,8 @@
 //! Several processes under `mpirun --oversubscribe -np 2` on this machine (loopback only), with the
 //! `mpi` feature (`cargo test --features mpi --test mpi`, which `.ci/run` runs): sharded
-//! generation gives the bytes of one process, and 20 training steps on 2 ranks give the
-//! single-process losses and validations within 1e-6 relative.
+//! generation gives the bytes of one process, 20 training steps on 2 ranks give the
+//! single-process losses and validations within 1e-6 relative, and a rollout on 2 and 4 ranks
+//! (slabs of the scene) gives the one-process frames and keeps the momentum.
 #![cfg(feature = "mpi")]
 
 mod common;
@@ -106,4 +107,109 @@ fn two_ranks_train_as_one_process() {
     assert_same_steps(&a, &b, 20, 1e-6);
     assert!(a.iter().any(|r| r["warmup"].as_u64().unwrap() > 0));
     assert!(dir.join("two/last.ckpt").exists() && dir.join("two/best.ckpt").exists());
+}
+
+/// A weightless, wall-free 2D layer 0.6 m wide (120 × 6 particles at 5 mm), random velocities:
+/// wider than twice the released 2D model's receptive field (0.091 m), so the cut matters.
+fn weightless_layer(file: &Path) {
+    use rand::{Rng, SeedableRng};
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let h = 0.005f32;
+    let mut pos = Vec::new();
+    for i in 0..120 {
+        for j in 0..6 {
+            pos.push([i as f32 * h + r.gen_range(-0.1..0.1) * h, j as f32 * h + r.gen_range(-0.1..0.1) * h, 0.0]);
+        }
+    }
+    let n = pos.len();
+    let vel = (0..n).map(|_| [r.gen_range(-0.3..0.3), r.gen_range(-0.3..0.3), 0.0]).collect();
+    let f = dmcf_data::Frame {
+        scene_id: "layer".into(),
+        pos,
+        vel,
+        m: vec![0.01; n],
+        viscosity: vec![0.0; n],
+        grav: Some([0.0; 3]),
+        ..Default::default()
+    };
+    dmcf_data::write_frames(file, &[f]).unwrap();
+}
+
+/// |ΔP| / Σ|Δv| of the worst step (P = Σ v, per axis).
+fn momentum_drift(frames: &[dmcf_data::Frame]) -> f64 {
+    frames
+        .windows(2)
+        .map(|w| {
+            let moved: f64 =
+                w[1].vel.iter().flatten().zip(w[0].vel.iter().flatten()).map(|(a, b)| (a - b).abs() as f64).sum();
+            (0..3)
+                .map(|a| {
+                    let p = |f: &dmcf_data::Frame| f.vel.iter().map(|v| v[a] as f64).sum::<f64>();
+                    (p(&w[1]) - p(&w[0])).abs() / moved
+                })
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The released 2D model (ASCC, 2 levels) on 2 and 4 ranks: the merged frames equal the one-process
+/// rollout (4 f32 ulps per coordinate plus 1e-4 of the largest velocity change, in m/s·dt), the
+/// total momentum changes by round-off only (as in one process), and `--parts` keeps each
+/// rank's rows with their ids.
+#[test]
+fn two_and_four_ranks_roll_out_as_one_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    weightless_layer(&dir.join("layer.msgpack.zst"));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cfg = root.join("configs/obstacles2d-2levels-15k-outx1250-widegrav.toml");
+    let ckpt = root.join("models/obstacles2d-2levels-15k-outx1250-widegrav/best.ckpt");
+    let (cfg, ckpt) = (cfg.to_str().unwrap(), ckpt.to_str().unwrap());
+    let args = |out: &'static str| {
+        vec!["rollout", cfg, "--checkpoint", ckpt, "--scene", "layer.msgpack.zst", "--steps", "6", "--out", out]
+    };
+    dmcf(1, dir, &args("one"));
+    let one = dmcf_data::read_frames(&dir.join("one/layer_pred.msgpack.zst")).unwrap();
+    let dv: f32 = one
+        .windows(2)
+        .flat_map(|w| w[1].vel.iter().flatten().zip(w[0].vel.iter().flatten()).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f32::max);
+    assert!(dv > 1e-3, "the model changed the velocities by {dv} m/s only");
+    for (ranks, out) in [(2, "two"), (4, "four")] {
+        let text = dmcf(ranks, dir, &args(out));
+        for r in 0..ranks {
+            assert!(text.contains(&format!("rank {r} of {ranks}: slab")), "{text}");
+        }
+        let many = dmcf_data::read_frames(&dir.join(format!("{out}/layer_pred.msgpack.zst"))).unwrap();
+        assert_eq!((one.len(), many.len()), (7, 7));
+        assert!(!dir.join(format!("{out}/layer_pred.rank0of{ranks}.msgpack.zst")).exists(), "merged parts are removed");
+        for (a, b) in one.iter().zip(&many) {
+            for (field, x, y, scale) in [("pos", &a.pos, &b.pos, dv * 0.0025), ("vel", &a.vel, &b.vel, dv)] {
+                for (p, q) in x.iter().flatten().zip(y.iter().flatten()) {
+                    let excess = (p - q).abs() - 4.0 * f32::EPSILON * p.abs();
+                    assert!(excess <= 1e-4 * scale, "{ranks} ranks, frame {}: {field} {p} vs {q}", a.frame_id);
+                }
+            }
+        }
+        let (m1, m) = (momentum_drift(&one), momentum_drift(&many));
+        let worst = one
+            .iter()
+            .zip(&many)
+            .flat_map(|(a, b)| a.pos.iter().flatten().zip(b.pos.iter().flatten()).map(|(p, q)| (p - q).abs()))
+            .fold(0.0, f32::max);
+        eprintln!("{ranks} ranks: max |Δpos| {worst:.2e} m; |ΔP| / Σ|Δv| {m:.2e} (one process {m1:.2e}); largest |Δv| {dv:.3} m/s");
+        assert!(m <= 1e-4 && m <= 2.0 * m1 + 1e-6, "|ΔP| / Σ|Δv| on {ranks} ranks {m}, in one process {m1}");
+    }
+
+    let mut parts = args("kept");
+    parts.push("--parts");
+    dmcf(2, dir, &parts);
+    let mut ids = Vec::new();
+    for r in 0..2 {
+        let f = dmcf_data::read_frames(&dir.join(format!("kept/layer_pred.rank{r}of2.msgpack.zst"))).unwrap();
+        assert_eq!(f.len(), 7);
+        ids.extend(f[6].id.clone().expect("part frames carry ids"));
+    }
+    ids.sort();
+    assert_eq!(ids, (0..720).collect::<Vec<u32>>());
 }

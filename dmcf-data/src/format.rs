@@ -51,6 +51,9 @@ pub struct Frame {
     pub grav: Option<Point>,
     /// Boundary particles (present in the first frame of a file).
     pub boundary: Option<Boundary>,
+    /// `[N]` which particle of the whole scene each row is, where a file holds one part of a
+    /// decomposed scene (`dmcf rollout` on several processes); `None`: rows are the scene's.
+    pub id: Option<Vec<u32>>,
 }
 
 impl Frame {
@@ -67,6 +70,16 @@ impl Frame {
 
 /// Upper bound on a decompressed file (a guard against decompression bombs).
 pub const MAX_DECOMPRESSED_BYTES: u64 = 8 << 30;
+
+fn nd_u32(values: &[u32]) -> Value {
+    Value::Map(vec![
+        (bin_key("nd"), Value::Boolean(true)),
+        (bin_key("type"), Value::String("<u4".into())),
+        (bin_key("kind"), Value::Binary(Vec::new())),
+        (bin_key("shape"), Value::Array(vec![Value::from(values.len() as u64)])),
+        (bin_key("data"), Value::Binary(values.iter().flat_map(|v| v.to_le_bytes()).collect())),
+    ])
+}
 
 fn bin_key(k: &str) -> Value {
     Value::Binary(k.as_bytes().to_vec())
@@ -111,6 +124,9 @@ pub fn frame_to_value(f: &Frame) -> Value {
     map.push((key("viscosity"), nd_f32(&[f.viscosity.len()], f.viscosity.iter().copied())));
     if let Some(g) = f.grav {
         map.push((key("grav"), nd_f32(&[3], g.into_iter())));
+    }
+    if let Some(id) = &f.id {
+        map.push((key("id"), nd_u32(id)));
     }
     Value::Map(map)
 }
@@ -243,6 +259,18 @@ fn vec3s(ctx: &Ctx, field: &str, v: &Value, n: Option<usize>) -> Result<Vec<Poin
     Ok(vals.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
+/// The `id` array: `n` unsigned 32-bit particle numbers.
+fn ids(ctx: &Ctx, v: &Value, n: usize) -> Result<Vec<u32>, DataError> {
+    let a = nd_array(ctx, "id", v)?;
+    if a.shape != [n] {
+        return Err(ctx.field("id", format!("shape {:?}, expected [{n}]", a.shape)));
+    }
+    match (a.dtype, a.data.len() == 4 * n) {
+        ("<u4", true) => Ok(a.data.chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect()),
+        (t, _) => Err(ctx.field("id", format!("dtype {t:?} with {} bytes, expected {n} uint32 ('<u4')", a.data.len()))),
+    }
+}
+
 fn frame_id(ctx: &Ctx, v: &Value) -> Result<i64, DataError> {
     if let Some(i) = v.as_i64() {
         return Ok(i);
@@ -302,7 +330,11 @@ fn frame_from_value(ctx: &Ctx, v: &Value) -> Result<Frame, DataError> {
         (Some(_), None) => return Err(ctx.field("box_normals", "missing (the frame has `box`)")),
         (None, Some(_)) => return Err(ctx.field("box", "missing (the frame has `box_normals`)")),
     };
-    Ok(Frame { frame_id, scene_id, pos, vel, m, viscosity, grav, boundary })
+    let id = match get("id") {
+        Some(v) => Some(ids(ctx, v, pos.len())?),
+        None => None,
+    };
+    Ok(Frame { frame_id, scene_id, pos, vel, m, viscosity, grav, boundary, id })
 }
 
 /// Decodes uncompressed msgpack bytes; `file` names the source in errors.

@@ -179,6 +179,7 @@ pub fn simulate_scene(
             viscosity: vec![viscosity; solver.len()],
             grav,
             boundary: (f == 0).then(|| boundary.clone()),
+            id: None,
         });
     }
     Ok(out)

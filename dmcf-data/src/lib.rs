@@ -11,6 +11,7 @@ pub mod format;
 pub mod generate;
 pub mod io;
 pub mod metrics;
+pub mod parts;
 pub mod progress;
 pub mod scenes;
 pub mod shard;

@@ -20,7 +20,7 @@ pub mod slabs;
 
 pub use crate::network::frame::Reduce;
 pub use local::LocalGroup;
-pub use rollout::{DomainError, Part};
+pub use rollout::{rollout_part, DomainError, Part, PartStats};
 pub use slabs::Slabs;
 
 /// The processes of a decomposed scene, this one of them.

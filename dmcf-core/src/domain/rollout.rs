@@ -166,6 +166,17 @@ fn exchange_rows(part: Part, slabs: &Slabs, halo: f32, exchange: &dyn Exchange) 
     (owned.sorted(), near.sorted())
 }
 
+/// What one process held in one step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PartStats {
+    /// Fluid particles it owned (and stepped).
+    pub owned: usize,
+    /// Fluid particles of the others it read (the halo).
+    pub halo: usize,
+    /// Boundary particles within its slab and halo.
+    pub walls: usize,
+}
+
 /// `[N, C]` host rows as a tensor.
 fn rows_tensor(v: &[f32], n: usize, c: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v.to_vec(), [n, c]), device)
@@ -173,7 +184,7 @@ fn rows_tensor(v: &[f32], n: usize, c: usize, device: &Device) -> Tensor<2> {
 
 /// Rolls out this process's `part` of a scene cut into `slabs` (one slab per process of
 /// `exchange`, which every process calls with the whole static `scene`) for `frames` steps,
-/// calling `each(k, part)` after step k (1-based) with the rows it owns then. Every process
+/// calling `each(k, part, stats)` after step k (1-based) with the rows it owns then. Every process
 /// stops after the same step: the first where one fails (each returns an error, the failed one
 /// its own), or where `each` returns false on any. Returns this process's step times.
 pub fn rollout_part(
@@ -184,7 +195,7 @@ pub fn rollout_part(
     frames: usize,
     exchange: &dyn Exchange,
     device: &Device,
-    mut each: impl FnMut(usize, &Part) -> bool,
+    mut each: impl FnMut(usize, &Part, &PartStats) -> bool,
 ) -> Result<Vec<StepTimes>, DomainError> {
     let cfg = &network.config;
     if slabs.parts() != exchange.size() {
@@ -215,6 +226,7 @@ pub fn rollout_part(
             bnd.push(scene.boundary[i]);
             nrm.push(scene.normals[i]);
         }
+        let stats = PartStats { owned: n_own, halo: near.len(), walls: bnd.len() };
         let local_scene = Scene { boundary: bnd, normals: nrm, gravity: scene.gravity };
 
         let mut failure: Option<DomainError> = None;
@@ -293,7 +305,7 @@ pub fn rollout_part(
             // Every process carries the same history width from the first step on.
             next.history_width = history_width_after_step(network);
         }
-        let go_on = failure.is_none() && each(k + 1, &next);
+        let go_on = failure.is_none() && each(k + 1, &next, &stats);
         // [−(failed rank + 1) (0: none failed), −(stop)], over every process.
         let mut flags = [if failure.is_some() { -((me + 1) as f64) } else { 0.0 }, if go_on { 0.0 } else { -1.0 }];
         exchange.min(&mut flags);
@@ -381,7 +393,7 @@ mod tests {
                     s.spawn(move || {
                         let part = Part::of_scene(&slabs, g.rank(), pos, vel);
                         let mut seen = Vec::new();
-                        rollout_part(&net, scene, &slabs, part, frames, &g, &dev(), |_, p| {
+                        rollout_part(&net, scene, &slabs, part, frames, &g, &dev(), |_, p, _| {
                             seen.push(p.clone());
                             true
                         })

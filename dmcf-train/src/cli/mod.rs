@@ -103,10 +103,11 @@ pub fn main() -> Result<()> {
     if matches!(cli.command, Command::Train(_) | Command::Rollout(_)) {
         crate::interrupt::install();
     }
-    // Under `mpirun` (feature `mpi`), train and generate run as one rank of the job.
+    // Under `mpirun` (feature `mpi`), train, generate and rollout run as one rank of the job.
     #[cfg(feature = "mpi")]
-    let mpi =
-        matches!(cli.command, Command::Train(_) | Command::Generate(_)).then(crate::cluster::mpi_world::init).flatten();
+    let mpi = matches!(cli.command, Command::Train(_) | Command::Generate(_) | Command::Rollout(_))
+        .then(crate::cluster::mpi_world::init)
+        .flatten();
     #[cfg(feature = "mpi")]
     let group: Option<std::sync::Arc<dyn crate::cluster::Collective>> =
         mpi.as_ref().map(|(_, w)| std::sync::Arc::new(*w) as std::sync::Arc<dyn crate::cluster::Collective>);
@@ -132,7 +133,7 @@ fn run_command(command: Command, group: Option<std::sync::Arc<dyn crate::cluster
         Command::Vtk(args) => vtk::run(&args),
         Command::Train(args) => train::run(&args, group),
         Command::Eval(args) => eval::run(&args),
-        Command::Rollout(args) => rollout::run(&args),
+        Command::Rollout(args) => rollout::run(&args, group.as_deref()),
         Command::Stress(args) => stress::run(&args),
         Command::Linearise(args) => linearise::run(&args),
         Command::Bench(args) => bench::run(&args),

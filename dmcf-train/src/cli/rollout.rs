@@ -2,8 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 
+use crate::cluster::Collective;
+use crate::eval::decomposed::rollout_scene_decomposed;
 use crate::eval::{load_network, rollout_scene};
 use crate::train::config::TrainConfig;
 
@@ -29,14 +31,40 @@ pub struct RolloutArgs {
     /// Also write PNG frames (x–y view).
     #[arg(long)]
     pub png: bool,
+    /// On several MPI ranks (`mpirun -np R`, a build with `--features mpi`): keep each rank's
+    /// frames in its own file (`<scene>_pred.rank<r>of<R>.msgpack.zst`, rows numbered by `id`)
+    /// instead of merging them on rank 0 (for scenes too large for one process).
+    #[arg(long)]
+    pub parts: bool,
     #[command(flatten)]
     pub overrides: crate::arg_values::Overrides,
 }
 
-/// Runs `dmcf rollout`.
-pub fn run(args: &RolloutArgs) -> Result<()> {
+/// Runs `dmcf rollout`; as one rank of `group` (MPI, more than one rank), on its slab of the
+/// scene ([`crate::eval::decomposed`]).
+pub fn run(args: &RolloutArgs, group: Option<&dyn Collective>) -> Result<()> {
     let cfg = TrainConfig::from_command_line(&args.config, &args.overrides.set)?;
     let net = load_network(&cfg, args.checkpoint.checkpoint.as_deref())?;
-    rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
+    match group.and_then(|g| g.exchange()).filter(|e| e.size() > 1) {
+        Some(ex) => {
+            rollout_scene_decomposed(
+                &cfg,
+                &net,
+                &args.scene,
+                args.steps,
+                &args.out,
+                args.vtk,
+                args.png,
+                args.parts,
+                ex,
+            )?;
+        }
+        None => {
+            if args.parts {
+                bail!("--parts keeps the files of several MPI ranks: run under `mpirun -np R` with a build with `--features mpi`");
+            }
+            rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
+        }
+    }
     Ok(())
 }

@@ -2,6 +2,7 @@
 //! frames written in the original format).
 
 pub mod baseline;
+pub mod decomposed;
 pub mod picture;
 pub mod plot;
 pub mod rollout_checks;
@@ -249,6 +250,39 @@ pub fn print_report(r: &EvalReport) {
     }
 }
 
+/// Writes a rollout's frames `pred` (frame 0 first) of the scene `sd` to
+/// `out/<scene>_pred.msgpack.zst`, with the boundary in frame 0, and, when asked, as VTK and PNG
+/// frames; returns the file.
+pub fn write_rollout(
+    cfg: &TrainConfig,
+    sd: &SceneData,
+    pred: &mut [Frame],
+    out: &Path,
+    vtk: bool,
+    png: bool,
+) -> Result<PathBuf> {
+    if let Some(b) = sd.frames[0].boundary.clone() {
+        pred[0].boundary = Some(b);
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let stem = sd.name().trim_end_matches(".msgpack.zst").to_string();
+    let file = out.join(format!("{stem}_pred.msgpack.zst"));
+    write_frames(&file, pred)?;
+    if vtk {
+        dmcf_data::vtk::write_vtp_series(pred, out, &stem, None, Some(cfg.model.dt as f64))?;
+    }
+    if png {
+        // Every frame in the same frame (the scene's walls and initial fluid), so they animate.
+        let scene = [&sd.scene.boundary[..], &sd.frames[0].pos[..]];
+        for (k, f) in pred.iter().enumerate() {
+            let layers = [(&sd.scene.boundary[..], WALL, "walls"), (&f.pos[..], PRED, "fluid (prediction)")];
+            let title = format!("{stem}: frame {k}, t = {:.3} s", k as f64 * cfg.model.dt as f64);
+            picture(&out.join(format!("{stem}_{k:05}.png")), &scene, &layers, 512, &title)?;
+        }
+    }
+    Ok(file)
+}
+
 /// `dmcf rollout`: rolls `scene` out for `steps` steps with `net` after checking the scene
 /// against the model (an error where it cannot run it, warnings where it was not made for it),
 /// with progress, and writes the predicted frames to `out/<scene>_pred.msgpack.zst` (plus
@@ -294,25 +328,7 @@ pub fn rollout_scene(
         bar.finish();
     }
     let sps = t0.elapsed().as_secs_f64() / done.max(1) as f64;
-    if let Some(b) = f0.boundary.clone() {
-        pred[0].boundary = Some(b);
-    }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let stem = sd.name().trim_end_matches(".msgpack.zst").to_string();
-    let file = out.join(format!("{stem}_pred.msgpack.zst"));
-    write_frames(&file, &pred)?;
-    if vtk {
-        dmcf_data::vtk::write_vtp_series(&pred, out, &stem, None, Some(cfg.model.dt as f64))?;
-    }
-    if png {
-        // Every frame in the same frame (the scene's walls and initial fluid), so they animate.
-        let scene = [&sd.scene.boundary[..], &sd.frames[0].pos[..]];
-        for (k, f) in pred.iter().enumerate() {
-            let layers = [(&sd.scene.boundary[..], WALL, "walls"), (&f.pos[..], PRED, "fluid (prediction)")];
-            let title = format!("{stem}: frame {k}, t = {:.3} s", k as f64 * cfg.model.dt as f64);
-            picture(&out.join(format!("{stem}_{k:05}.png")), &scene, &layers, 512, &title)?;
-        }
-    }
+    let file = write_rollout(cfg, &sd, &mut pred, out, vtk, png)?;
     println!("{}: {done} of {steps} steps, {sps:.4} s per step → {}", sd.name(), file.display());
     result
         .with_context(|| format!("rollout of {} stopped after {done} steps (those are written)", sd.file.display()))?;

@@ -183,5 +183,6 @@ pub fn frame_from(f0: &Frame, k: usize, pos: &[Point], vel: &[Point]) -> Frame {
         viscosity: f0.viscosity.clone(),
         grav: f0.grav,
         boundary: None,
+        id: None,
     }
 }
