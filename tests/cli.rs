@@ -279,6 +279,10 @@ fn bad_numbers_are_errors_naming_the_option() {
         (vec!["train", "configs/quickstart.toml", "--set", "train.jitter=-1"], "train.jitter"),
         (vec!["train", "configs/quickstart.toml", "--set", "train.velocity_noise=-0.1"], "train.velocity_noise"),
         (vec!["generate", "configs/data/quickstart.toml", "--shard", "2/2"], "--shard"),
+        (
+            vec!["rollout", "configs/dlf-pretrained.toml", "--scene", FILE, "--out", "/nonexistent/never", "--parts"],
+            "--parts",
+        ),
         (vec!["train", "configs/quickstart.toml", "--set", "train.loss_factor=nan"], "train.loss_factor"),
     ] {
         let (ok, _, err) = dmcf(&args);

@@ -441,6 +441,27 @@ pub fn active_axes(dims: usize) -> &'static [usize] {
 mod tests {
     use super::*;
 
+    /// The receptive fields, worked out by hand from the presets (metres): the chain of the
+    /// widest radius per layer, plus (1 + h) coarsest voxels where there are coarse levels.
+    #[test]
+    fn receptive_fields_of_the_presets() {
+        let cases = [
+            // r0 + 4 layers at r3 + output r0 + 1.1 · 8 · 5 mm.
+            (Preset::Obstacles2d, 0.01 + 4.0 * 0.08 + 0.01 + 1.1 * 8.0 * 0.005),
+            // r0 + 3 layers at r2 + output r0 + 1.1 · 4 · 25 mm.
+            (Preset::Liquid3d, 0.1 + 3.0 * 0.4 + 0.1 + 1.1 * 4.0 * 0.025),
+            // Layer 0 and 3 further layers at r.
+            (Preset::Dlf, 4.0 * 0.1125),
+            // 10 message-passing steps of R.
+            (Preset::Gns2d, 10.0 * 0.0125),
+            (Preset::Gns3d, 10.0 * 0.1),
+        ];
+        for (p, want) in cases {
+            let got = NetworkConfig::preset(p).receptive_field();
+            assert!((got - want).abs() <= 1e-6, "{p:?}: {got} m, expected {want}");
+        }
+    }
+
     #[test]
     fn presets_parse_and_validate() {
         for p in [Preset::Liquid3d, Preset::Obstacles2d, Preset::Column1d, Preset::Dlf, Preset::Gns2d, Preset::Gns3d] {

@@ -43,9 +43,15 @@ pub struct RolloutArgs {
 /// Runs `dmcf rollout`; as one rank of `group` (MPI, more than one rank), on its slab of the
 /// scene ([`crate::eval::decomposed`]).
 pub fn run(args: &RolloutArgs, group: Option<&dyn Collective>) -> Result<()> {
+    let ranks = group.and_then(|g| g.exchange()).filter(|e| e.size() > 1);
+    if args.parts && ranks.is_none() {
+        bail!(
+            "--parts keeps the files of several MPI ranks: run under `mpirun -np R` with a build with `--features mpi`"
+        );
+    }
     let cfg = TrainConfig::from_command_line(&args.config, &args.overrides.set)?;
     let net = load_network(&cfg, args.checkpoint.checkpoint.as_deref())?;
-    match group.and_then(|g| g.exchange()).filter(|e| e.size() > 1) {
+    match ranks {
         Some(ex) => {
             rollout_scene_decomposed(
                 &cfg,
@@ -60,9 +66,6 @@ pub fn run(args: &RolloutArgs, group: Option<&dyn Collective>) -> Result<()> {
             )?;
         }
         None => {
-            if args.parts {
-                bail!("--parts keeps the files of several MPI ranks: run under `mpirun -np R` with a build with `--features mpi`");
-            }
             rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
         }
     }
