@@ -4,7 +4,7 @@
 //!
 //! What goes over the wire: one sum of the flattened gradients (and a flag per parameter) per
 //! optimiser step in training; one barrier at the end of a sharded generation; in a
-//! domain-decomposed rollout, per step one all-gather of the rows near the cuts and five small
+//! domain-decomposed rollout, per step one all-to-all of the rows near the cuts and five small
 //! reductions ([`dmcf_core::domain`]).
 
 /// A group of processes, this one of them.
@@ -30,7 +30,7 @@ pub trait Collective: Send + Sync {
 #[cfg(feature = "mpi")]
 pub mod mpi_world {
     use mpi::collective::SystemOperation;
-    use mpi::datatype::PartitionMut;
+    use mpi::datatype::{Partition, PartitionMut};
     use mpi::environment::{Threading, Universe};
     use mpi::topology::{Communicator, SimpleCommunicator};
     use mpi::traits::*;
@@ -95,27 +95,35 @@ pub mod mpi_world {
             super::Collective::size(self)
         }
 
-        fn all_gather(&self, rows: &[f64]) -> Vec<Vec<f64>> {
+        fn all_to_all(&self, send: &[Vec<f64>]) -> Vec<Vec<f64>> {
             let world = SimpleCommunicator::world();
-            let size = world.size() as usize;
-            let mine = mpi::Count::try_from(rows.len()).expect("fewer than 2^31 values per rank");
-            let mut counts = vec![0 as mpi::Count; size];
-            world.all_gather_into(&mine, &mut counts[..]);
-            let displs: Vec<mpi::Count> = counts
-                .iter()
-                .scan(0 as mpi::Count, |at, &c| {
-                    let d = *at;
-                    *at += c;
-                    Some(d)
-                })
-                .collect();
-            let total: usize = counts.iter().map(|&c| c as usize).sum();
+            let count = |n: usize| mpi::Count::try_from(n).expect("fewer than 2^31 values between two ranks");
+            let me = super::Collective::rank(self);
+            let send_counts: Vec<mpi::Count> =
+                send.iter().enumerate().map(|(k, v)| if k == me { 0 } else { count(v.len()) }).collect();
+            let mut recv_counts = vec![0 as mpi::Count; send.len()];
+            world.all_to_all_into(&send_counts[..], &mut recv_counts[..]);
+            let displs = |counts: &[mpi::Count]| -> Vec<mpi::Count> {
+                counts
+                    .iter()
+                    .scan(0 as mpi::Count, |at, &c| {
+                        let d = *at;
+                        *at += c;
+                        Some(d)
+                    })
+                    .collect()
+            };
+            let (send_displs, recv_displs) = (displs(&send_counts), displs(&recv_counts));
+            let flat: Vec<f64> =
+                send.iter().enumerate().filter(|&(k, _)| k != me).flat_map(|(_, v)| v.iter().copied()).collect();
+            let total: usize = recv_counts.iter().map(|&c| c as usize).sum();
             let mut all = vec![0.0f64; total];
             {
-                let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
-                world.all_gather_varcount_into(rows, &mut partition);
+                let out = Partition::new(&flat[..], &send_counts[..], &send_displs[..]);
+                let mut into = PartitionMut::new(&mut all[..], &recv_counts[..], &recv_displs[..]);
+                world.all_to_all_varcount_into(&out, &mut into);
             }
-            counts.iter().zip(&displs).map(|(&c, &d)| all[d as usize..(d + c) as usize].to_vec()).collect()
+            recv_counts.iter().zip(&recv_displs).map(|(&c, &d)| all[d as usize..(d + c) as usize].to_vec()).collect()
         }
     }
 }

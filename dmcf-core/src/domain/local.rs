@@ -64,8 +64,27 @@ impl Exchange for LocalGroup {
         self.size
     }
 
-    fn all_gather(&self, rows: &[f64]) -> Vec<Vec<f64>> {
-        self.gather(rows)
+    fn all_to_all(&self, send: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        assert_eq!(send.len(), self.size, "one send buffer per member");
+        // Posted as [lengths…, rows for member 0, rows for member 1, …].
+        let mut post: Vec<f64> = send.iter().map(|v| v.len() as f64).collect();
+        for (k, v) in send.iter().enumerate() {
+            if k != self.rank {
+                post.extend(v);
+            }
+        }
+        let all = self.gather(&post);
+        all.iter()
+            .enumerate()
+            .map(|(k, p)| {
+                if k == self.rank {
+                    return Vec::new();
+                }
+                let lens: Vec<usize> = p[..self.size].iter().map(|&l| l as usize).collect();
+                let at: usize = (0..self.rank).filter(|&m| m != k).map(|m| lens[m]).sum();
+                p[self.size + at..][..lens[self.rank]].to_vec()
+            })
+            .collect()
     }
 }
 
@@ -74,7 +93,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn members_sum_take_minima_and_gather_in_rank_order() {
+    fn members_sum_take_minima_and_exchange_rows() {
         let members = LocalGroup::new(3);
         let out: Vec<_> = std::thread::scope(|s| {
             let hs: Vec<_> = members
@@ -86,17 +105,21 @@ mod tests {
                         m.sum(&mut a);
                         let mut b = [r, -r];
                         m.min(&mut b);
-                        let g = m.all_gather(&vec![r; m.rank()]);
-                        (a, b, g)
+                        // Member r sends [r, k] to member k.
+                        let send: Vec<Vec<f64>> = (0..3).map(|k| vec![r, k as f64]).collect();
+                        let g = m.all_to_all(&send);
+                        (m.rank(), a, b, g)
                     })
                 })
                 .collect();
             hs.into_iter().map(|h| h.join().unwrap()).collect()
         });
-        for (a, b, g) in out {
+        for (rank, a, b, g) in out {
             assert_eq!(a, [3.0, 3.0]);
             assert_eq!(b, [0.0, -2.0]);
-            assert_eq!(g, vec![vec![], vec![1.0], vec![2.0, 2.0]]);
+            let want: Vec<Vec<f64>> =
+                (0..3).map(|k| if k == rank { vec![] } else { vec![k as f64, rank as f64] }).collect();
+            assert_eq!(g, want, "member {rank}");
         }
     }
 }

@@ -1,8 +1,8 @@
 //! Domain-decomposed rollouts: a scene split into slabs of space, one per process, each process
 //! stepping the particles of its slab (docs/training.md, *Several machines*).
 //!
-//! Each step, every process sends the others the particles they need: those within the halo
-//! of their slab, where the halo is the network's receptive field
+//! Each step, every process sends each other process the particles it needs (one all-to-all):
+//! those within the halo of its slab, where the halo is the network's receptive field
 //! ([`crate::network::NetworkConfig::receptive_field`]) plus twice the largest distance a
 //! particle moves in the predictor, so that every point an owned row reads is there. Particles
 //! that crossed into another slab move to its process in the same exchange. The hierarchical
@@ -29,6 +29,7 @@ pub trait Exchange: Reduce {
     fn rank(&self) -> usize;
     /// Processes in the group.
     fn size(&self) -> usize;
-    /// Every process's `rows`, in rank order (this one's included); every process gets all.
-    fn all_gather(&self, rows: &[f64]) -> Vec<Vec<f64>>;
+    /// Sends `send[k]` to process k (one entry per process; this one's own is not sent) and
+    /// returns what each process sent to this one, in rank order (this one's entry empty).
+    fn all_to_all(&self, send: &[Vec<f64>]) -> Vec<Vec<f64>>;
 }

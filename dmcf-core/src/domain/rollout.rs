@@ -124,16 +124,22 @@ fn halo(network: &Network, slabs: &Slabs, part: &Part, gravity: [f32; 3], exchan
 }
 
 /// Hands the rows that left slab `rank` to their owners and gathers the halo: returns the
-/// owned part (in id order) and the halo (rows of the others within `halo` of this slab).
+/// owned part (in id order) and the halo (rows of the others within `halo` of this slab). Each
+/// row goes only to the processes whose slab, widened by the halo, holds it.
 fn exchange_rows(part: Part, slabs: &Slabs, halo: f32, exchange: &dyn Exchange) -> (Part, Part) {
     let me = exchange.rank();
-    let mut send = Vec::new();
+    let mut send = vec![Vec::new(); exchange.size()];
     for i in 0..part.len() {
-        if slabs.needed_elsewhere(me, &part.pos[i], halo) {
-            part.push_row(i, &mut send);
+        let p = &part.pos[i];
+        if slabs.needed_elsewhere(me, p, halo) {
+            for (k, rows) in send.iter_mut().enumerate() {
+                if k != me && slabs.near(k, p, halo) {
+                    part.push_row(i, rows);
+                }
+            }
         }
     }
-    let received = exchange.all_gather(&send);
+    let received = exchange.all_to_all(&send);
     let (mut owned, mut near) = (part.empty_like(), part.empty_like());
     let mut row = Vec::with_capacity(part.row_len());
     for i in 0..part.len() {
@@ -150,15 +156,12 @@ fn exchange_rows(part: Part, slabs: &Slabs, halo: f32, exchange: &dyn Exchange) 
         dest.push_from(&row);
     }
     let w = part.row_len();
-    for (rank, rows) in received.iter().enumerate() {
-        if rank == me {
-            continue;
-        }
+    for rows in &received {
         for row in rows.chunks_exact(w) {
             let p = [row[1] as f32, row[2] as f32, row[3] as f32];
             if slabs.owner(&p) == me {
                 owned.push_from(row);
-            } else if slabs.near(me, &p, halo) {
+            } else {
                 near.push_from(row);
             }
         }
