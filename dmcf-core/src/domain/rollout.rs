@@ -563,4 +563,21 @@ mod tests {
             }
         }
     }
+
+    /// More processes than particles: most own nothing (and hold nothing) in some steps, yet
+    /// take part in every exchange; the rollout is the one process's.
+    #[test]
+    fn more_slabs_than_particles_is_the_one_process_rollout() {
+        let d = dev();
+        let mut cfg = NetworkConfig::preset(Preset::Obstacles2d);
+        cfg.out_scale = [1e-3, 1e-3, 0.0];
+        let net = Network::init_seeded(&cfg, &d, 13);
+        let (scene, pos, vel) = layer(5, 1, 0.005, true, 9);
+        let reference = whole(&net, &scene, &pos, &vel, 2);
+        let got = decomposed(&net, &scene, &pos, &vel, 2, 8);
+        let scale = correction_scale(&net, &scene, &pos, &vel, &reference);
+        for k in 0..2 {
+            assert!(excess(&got[k].0, &reference[k].0) <= 1e-4 * scale, "step {}", k + 1);
+        }
+    }
 }
