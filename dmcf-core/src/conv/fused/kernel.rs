@@ -94,6 +94,15 @@ pub fn layout(stencil: &Stencil, cin: usize, cout: usize) -> TapLayout {
     crate::conv::layout::fused_layout(stencil.num_sources, stencil.kernel_volume, cin, cout)
 }
 
+/// Elements of one forward im2col tile, filled and multiplied by one thread: 64 Ki (256 KiB of
+/// f32), so that the fill, the GEMM's packing and its kernel find it in the core's cache.
+pub const TILE_ELEMS: usize = 1 << 16;
+
+/// Query rows per forward im2col tile for `kc = K·Cin` columns.
+fn tile_rows(kc: usize) -> usize {
+    (TILE_ELEMS / kc.max(1)).clamp(4, 256)
+}
+
 /// Query rows per im2col block for `kc = K·Cin` columns.
 fn block_rows(kc: usize, n: usize) -> usize {
     (BLOCK_ELEMS / kc.max(1)).clamp(16, n.max(16))
@@ -314,18 +323,24 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
     match layout(stencil, cin, cout) {
         TapLayout::Im2col => {
             let kc = kv * cin;
-            let rows = block_rows(kc, n);
-            let mut a = take_scratch();
+            let tile = tile_rows(kc);
+            let avx2 = simd::has_avx2();
             stencil.for_each_part(|part| {
                 let (off, np) = (part.query_offset, part.num_queries);
-                for start in (0..np).step_by(rows) {
-                    let r = rows.min(np - start);
-                    fill_im2col(part, f, cin, kind, start, r, &mut a);
-                    let rows_out = &mut out[(off + start) * cout..(off + start + r) * cout];
-                    matmul(Mat::new(&a, r, kc), Mat::new(w, kc, cout), rows_out, false);
-                }
+                let rows_out = &mut out[off * cout..(off + np) * cout];
+                // Each tile of rows is filled and multiplied by one thread, in its cache.
+                rows_out.par_chunks_mut(tile * cout).enumerate().for_each(|(b, ob)| {
+                    let (start, r) = (b * tile, ob.len() / cout);
+                    let mut a = take_scratch();
+                    a.clear();
+                    a.resize(r * kc, T::default());
+                    for (li, row) in a.chunks_exact_mut(kc).enumerate() {
+                        run_row!(avx2, fill_row, fill_row_avx2(part, f, cin, kind, start + li, row));
+                    }
+                    matmul(Mat::new(&a, r, kc), Mat::new(w, kc, cout), ob, false);
+                    give_scratch(a);
+                });
             });
-            give_scratch(a);
         }
         TapLayout::Transposed => {
             let kco = kv * cout;
