@@ -279,27 +279,13 @@ pub fn rollout_part(
                     search = s.output.timings.search.as_secs_f64();
                     stencils = s.output.timings.stencils.as_secs_f64();
                     integrate = s.integrate.as_secs_f64();
-                    if let Some(i) = first_non_finite(&p) {
-                        failure = Some(
-                            SimError::NonFinite {
-                                step: k,
-                                particle: owned.ids[i] as usize,
-                                field: "position",
-                                value: p[i],
-                            }
-                            .into(),
-                        );
-                    } else if let Some(i) = first_non_finite(&v) {
-                        failure = Some(
-                            SimError::NonFinite {
-                                step: k,
-                                particle: owned.ids[i] as usize,
-                                field: "velocity",
-                                value: v[i],
-                            }
-                            .into(),
-                        );
-                    }
+                    let bad = |field: &'static str, rows: &[Point]| {
+                        first_non_finite(rows).map(|i| {
+                            let particle = owned.ids[i] as usize;
+                            DomainError::from(SimError::NonFinite { step: k, particle, field, value: rows[i] })
+                        })
+                    };
+                    failure = bad("position", &p).or_else(|| bad("velocity", &v));
                     next = Part { ids: owned.ids.clone(), pos: p, vel: v, history: hist, history_width: hw };
                 }
             }

@@ -12,7 +12,7 @@ use dmcf_data::parts::merge_parts;
 use dmcf_data::{read_frames, write_frames, Frame};
 
 use crate::eval::rollout_checks::{check_scene, Watch};
-use crate::eval::write_rollout;
+use crate::eval::{close_bar, write_rollout};
 use crate::train::config::TrainConfig;
 use crate::train::dataset::SceneData;
 
@@ -86,11 +86,7 @@ pub fn rollout_scene_decomposed(
         !crate::interrupt::requested()
     });
     let done = frames.len() - 1;
-    if done < steps {
-        bar.abandon();
-    } else {
-        bar.finish();
-    }
+    close_bar(&bar, done, steps);
     let sps = t0.elapsed().as_secs_f64() / done.max(1) as f64;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let stem = sd.name().trim_end_matches(".msgpack.zst").to_string();

@@ -250,6 +250,15 @@ pub fn print_report(r: &EvalReport) {
     }
 }
 
+/// Ends a rollout's progress bar: finished after all `steps`, abandoned after `done` of them.
+pub fn close_bar(bar: &dmcf_data::progress::Progress, done: usize, steps: usize) {
+    if done < steps {
+        bar.abandon();
+    } else {
+        bar.finish();
+    }
+}
+
 /// Writes a rollout's frames `pred` (frame 0 first) of the scene `sd` to
 /// `out/<scene>_pred.msgpack.zst`, with the boundary in frame 0, and, when asked, as VTK and PNG
 /// frames; returns the file.
@@ -322,11 +331,7 @@ pub fn rollout_scene(
             !crate::interrupt::requested()
         });
     let done = pred.len() - 1;
-    if done < steps {
-        bar.abandon();
-    } else {
-        bar.finish();
-    }
+    close_bar(&bar, done, steps);
     let sps = t0.elapsed().as_secs_f64() / done.max(1) as f64;
     let file = write_rollout(cfg, &sd, &mut pred, out, vtk, png)?;
     println!("{}: {done} of {steps} steps, {sps:.4} s per step → {}", sd.name(), file.display());
