@@ -346,3 +346,68 @@ fn inspect_takes_the_time_step_from_the_manifest() {
     let (ok, out, err) = dmcf(&["inspect", file.to_str().unwrap()]);
     assert!(ok && out.contains("dt (dataset manifest) 0.004 s"), "{out} {err}");
 }
+
+/// `dmcf rollout --slabs 3` (the decomposed rollout on threads of one process) writes the frames
+/// of the one-process rollout: the released 2D model on a wall-free weightless layer, within 4
+/// f32 ulps per coordinate plus 1e-4 of the largest velocity change (times dt for positions),
+/// with the momentum kept as in one process; `--parts` keeps every rank's rows once.
+#[test]
+fn rollout_in_slabs_is_the_one_process_rollout() {
+    use common::layer::{momentum_drift, weightless_layer};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let scene = dir.join("layer.msgpack.zst");
+    weightless_layer(&scene);
+    let run = |out: &str, extra: &[&str]| {
+        let out = dir.join(out);
+        let mut args = vec![
+            "rollout",
+            "configs/obstacles2d-2levels-15k-outx1250-widegrav.toml",
+            "--checkpoint",
+            "models/obstacles2d-2levels-15k-outx1250-widegrav/best.ckpt",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--steps",
+            "6",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let (ok, stdout, err) = dmcf(&args);
+        assert!(ok, "{args:?}: {err}");
+        (out, stdout)
+    };
+    let (one, _) = run("one", &[]);
+    let (three, text) = run("three", &["--slabs", "3"]);
+    assert!(text.contains("rank 2 of 3: slab"), "{text}");
+    let a = dmcf_data::read_frames(&one.join("layer_pred.msgpack.zst")).unwrap();
+    let b = dmcf_data::read_frames(&three.join("layer_pred.msgpack.zst")).unwrap();
+    assert_eq!((a.len(), b.len()), (7, 7));
+    let dv = a
+        .windows(2)
+        .flat_map(|w| w[1].vel.iter().flatten().zip(w[0].vel.iter().flatten()).map(|(x, y)| (x - y).abs()))
+        .fold(0.0, f32::max);
+    assert!(dv > 1e-3, "the model changed the velocities by {dv} m/s only");
+    for (fa, fb) in a.iter().zip(&b) {
+        for (x, y, scale) in [(&fa.pos, &fb.pos, dv * 0.0025), (&fa.vel, &fb.vel, dv)] {
+            for (p, q) in x.iter().flatten().zip(y.iter().flatten()) {
+                assert!(
+                    (p - q).abs() - 4.0 * f32::EPSILON * p.abs() <= 1e-4 * scale,
+                    "frame {}: {p} vs {q}",
+                    fa.frame_id
+                );
+            }
+        }
+    }
+    let (m1, m3) = (momentum_drift(&a), momentum_drift(&b));
+    assert!(m3 <= 1e-4 && m3 <= 2.0 * m1 + 1e-6, "|ΔP| / Σ|Δv| in 3 slabs {m3}, in one process {m1}");
+    let (kept, _) = run("kept", &["--slabs", "2", "--parts"]);
+    let mut ids: Vec<u32> = (0..2)
+        .flat_map(|r| {
+            let f = dmcf_data::read_frames(&kept.join(format!("layer_pred.rank{r}of2.msgpack.zst"))).unwrap();
+            f[6].id.clone().expect("part frames carry ids")
+        })
+        .collect();
+    ids.sort();
+    assert_eq!(ids, (0..720).collect::<Vec<u32>>());
+}

@@ -10,6 +10,7 @@ mod common;
 use std::path::Path;
 use std::process::Command;
 
+use common::layer::{momentum_drift, weightless_layer};
 use common::train_data::{assert_same_steps, config, dataset, log};
 
 /// `dmcf ARGS` on `ranks` processes (1: without mpirun), in `dir`; panics with its output if it fails.
@@ -107,49 +108,6 @@ fn two_ranks_train_as_one_process() {
     assert_same_steps(&a, &b, 20, 1e-6);
     assert!(a.iter().any(|r| r["warmup"].as_u64().unwrap() > 0));
     assert!(dir.join("two/last.ckpt").exists() && dir.join("two/best.ckpt").exists());
-}
-
-/// A weightless, wall-free 2D layer 0.6 m wide (120 × 6 particles at 5 mm), random velocities:
-/// wider than twice the released 2D model's receptive field (0.091 m), so the cut matters.
-fn weightless_layer(file: &Path) {
-    use rand::{Rng, SeedableRng};
-    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    let h = 0.005f32;
-    let mut pos = Vec::new();
-    for i in 0..120 {
-        for j in 0..6 {
-            pos.push([i as f32 * h + r.gen_range(-0.1..0.1) * h, j as f32 * h + r.gen_range(-0.1..0.1) * h, 0.0]);
-        }
-    }
-    let n = pos.len();
-    let vel = (0..n).map(|_| [r.gen_range(-0.3..0.3), r.gen_range(-0.3..0.3), 0.0]).collect();
-    let f = dmcf_data::Frame {
-        scene_id: "layer".into(),
-        pos,
-        vel,
-        m: vec![0.01; n],
-        viscosity: vec![0.0; n],
-        grav: Some([0.0; 3]),
-        ..Default::default()
-    };
-    dmcf_data::write_frames(file, &[f]).unwrap();
-}
-
-/// |ΔP| / Σ|Δv| of the worst step (P = Σ v, per axis).
-fn momentum_drift(frames: &[dmcf_data::Frame]) -> f64 {
-    frames
-        .windows(2)
-        .map(|w| {
-            let moved: f64 =
-                w[1].vel.iter().flatten().zip(w[0].vel.iter().flatten()).map(|(a, b)| (a - b).abs() as f64).sum();
-            (0..3)
-                .map(|a| {
-                    let p = |f: &dmcf_data::Frame| f.vel.iter().map(|v| v[a] as f64).sum::<f64>();
-                    (p(&w[1]) - p(&w[0])).abs() / moved
-                })
-                .fold(0.0, f64::max)
-        })
-        .fold(0.0, f64::max)
 }
 
 /// The released 2D model (ASCC, 2 levels) on 2 and 4 ranks: the merged frames equal the one-process

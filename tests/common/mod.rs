@@ -1,6 +1,7 @@
 //! Helpers shared by the workspace-level integration tests.
 #![allow(dead_code)]
 
+pub mod layer;
 pub mod train_data;
 
 use std::path::{Path, PathBuf};

@@ -2,7 +2,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Result};
+use dmcf_core::domain::{Exchange, LocalGroup};
+use dmcf_core::Network;
 
 use crate::cluster::Collective;
 use crate::eval::decomposed::rollout_scene_decomposed;
@@ -36,6 +38,11 @@ pub struct RolloutArgs {
     /// instead of merging them on rank 0 (for scenes too large for one process).
     #[arg(long)]
     pub parts: bool,
+    /// Cut the scene into this many slabs, stepped by as many threads of this process, each on
+    /// one core (the decomposed rollout of `mpirun`, without MPI; for large scenes, where it
+    /// beats the layers' own threads). Not under `mpirun`, where the ranks are the slabs.
+    #[arg(long, value_parser = crate::arg_values::at_least_one)]
+    pub slabs: Option<usize>,
     #[command(flatten)]
     pub overrides: crate::arg_values::Overrides,
 }
@@ -44,28 +51,44 @@ pub struct RolloutArgs {
 /// scene ([`crate::eval::decomposed`]).
 pub fn run(args: &RolloutArgs, group: Option<&dyn Collective>) -> Result<()> {
     let ranks = group.and_then(|g| g.exchange()).filter(|e| e.size() > 1);
-    if args.parts && ranks.is_none() {
-        bail!(
-            "--parts keeps the files of several MPI ranks: run under `mpirun -np R` with a build with `--features mpi`"
-        );
+    let slabs = args.slabs.filter(|&r| r > 1);
+    if slabs.is_some() && ranks.is_some() {
+        bail!("--slabs cuts the scene among the threads of one process; under mpirun the ranks are the slabs");
+    }
+    if args.parts && ranks.is_none() && slabs.is_none() {
+        bail!("--parts keeps the files of a decomposed rollout: run under `mpirun -np R` (a build with `--features mpi`) or with --slabs R");
     }
     let cfg = TrainConfig::from_command_line(&args.config, &args.overrides.set)?;
     let net = load_network(&cfg, args.checkpoint.checkpoint.as_deref())?;
-    match ranks {
-        Some(ex) => {
-            rollout_scene_decomposed(
-                &cfg,
-                &net,
-                &args.scene,
-                args.steps,
-                &args.out,
-                args.vtk,
-                args.png,
-                args.parts,
-                ex,
-            )?;
+    let decomposed = |ex: &dyn Exchange, net: &Network| {
+        rollout_scene_decomposed(&cfg, net, &args.scene, args.steps, &args.out, args.vtk, args.png, args.parts, ex)
+    };
+    match (ranks, slabs) {
+        (Some(ex), _) => {
+            decomposed(ex, &net)?;
         }
-        None => {
+        (None, Some(r)) => {
+            let results: Vec<Result<()>> = std::thread::scope(|s| {
+                let threads: Vec<_> = LocalGroup::new(r)
+                    .into_iter()
+                    .map(|member| {
+                        let (net, decomposed) = (net.clone(), &decomposed);
+                        s.spawn(move || -> Result<()> {
+                            let one_core = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+                            one_core.install(|| decomposed(&member, &net))?;
+                            Ok(())
+                        })
+                    })
+                    .collect();
+                threads
+                    .into_iter()
+                    .map(|t| t.join().unwrap_or_else(|_| Err(anyhow!("a slab's thread panicked"))))
+                    .collect()
+            });
+            // Every slab fails at the same step; the first one's error says why.
+            results.into_iter().collect::<Result<Vec<()>>>()?;
+        }
+        (None, None) => {
             rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
         }
     }

@@ -32,9 +32,23 @@ fn part_frame(f0: &Frame, k: usize, part: &Part) -> Frame {
     }
 }
 
-/// Waits until every rank got here (a reduction of nothing).
-fn barrier(ex: &dyn Exchange) {
-    ex.sum(&mut [0.0]);
+/// Writes rank `rank`'s frames to `out/<stem>_pred.rank<r>of<R>.msgpack.zst` (and its `.vtp`
+/// series with `vtk`).
+fn write_part(
+    cfg: &TrainConfig,
+    frames: &[Frame],
+    out: &Path,
+    stem: &str,
+    rank: usize,
+    size: usize,
+    vtk: bool,
+) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_frames(&out.join(format!("{stem}_pred.rank{rank}of{size}.msgpack.zst")), frames)?;
+    if vtk {
+        dmcf_data::vtk::write_vtp_series(frames, out, &format!("{stem}_rank{rank}"), None, Some(cfg.model.dt as f64))?;
+    }
+    Ok(())
 }
 
 /// Rolls out `scene` for `steps` steps as rank `ex.rank()` of `ex.size()`; see the module.
@@ -88,14 +102,9 @@ pub fn rollout_scene_decomposed(
     let done = frames.len() - 1;
     close_bar(&bar, done, steps);
     let sps = t0.elapsed().as_secs_f64() / done.max(1) as f64;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let stem = sd.name().trim_end_matches(".msgpack.zst").to_string();
-    let part_file = out.join(format!("{stem}_pred.rank{rank}of{size}.msgpack.zst"));
     frames[0].boundary = f0.boundary.clone().filter(|_| rank == 0);
-    write_frames(&part_file, &frames)?;
-    if vtk && keep_parts {
-        dmcf_data::vtk::write_vtp_series(&frames, out, &format!("{stem}_rank{rank}"), None, Some(cfg.model.dt as f64))?;
-    }
+    let written = write_part(cfg, &frames, out, &stem, rank, size, vtk && keep_parts);
     let (lo, hi) = slabs.bounds(rank);
     let per = |n: usize| n as f64 / done.max(1) as f64;
     println!(
@@ -106,8 +115,13 @@ pub fn rollout_scene_decomposed(
         per(held.walls)
     );
     // Every part is written before rank 0 reads them (also after a failed step: those frames
-    // are kept).
-    barrier(ex);
+    // are kept); a rank that could not write its part stops every rank here.
+    let mut flag = [if written.is_ok() { 0.0 } else { -((rank + 1) as f64) }];
+    ex.min(&mut flag);
+    written?;
+    if flag[0] < 0.0 {
+        bail!("rank {} of {size} could not write its frames (its own message says why)", (-flag[0]) as usize - 1);
+    }
     result.with_context(|| {
         format!("decomposed rollout of {} stopped after {done} steps (those are written)", sd.file.display())
     })?;
