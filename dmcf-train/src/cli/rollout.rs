@@ -8,7 +8,7 @@ use dmcf_core::Network;
 
 use crate::cluster::Collective;
 use crate::eval::decomposed::rollout_scene_decomposed;
-use crate::eval::{load_network, rollout_scene};
+use crate::eval::{load_network, rollout_scene, RolloutJob};
 use crate::train::config::TrainConfig;
 
 /// Options of `dmcf rollout`.
@@ -60,9 +60,8 @@ pub fn run(args: &RolloutArgs, group: Option<&dyn Collective>) -> Result<()> {
     }
     let cfg = TrainConfig::from_command_line(&args.config, &args.overrides.set)?;
     let net = load_network(&cfg, args.checkpoint.checkpoint.as_deref())?;
-    let decomposed = |ex: &dyn Exchange, net: &Network| {
-        rollout_scene_decomposed(&cfg, net, &args.scene, args.steps, &args.out, args.vtk, args.png, args.parts, ex)
-    };
+    let job = RolloutJob { scene: &args.scene, steps: args.steps, out: &args.out, vtk: args.vtk, png: args.png };
+    let decomposed = |ex: &dyn Exchange, net: &Network| rollout_scene_decomposed(&cfg, net, &job, args.parts, ex);
     match (ranks, slabs) {
         (Some(ex), _) => {
             decomposed(ex, &net)?;
@@ -89,7 +88,7 @@ pub fn run(args: &RolloutArgs, group: Option<&dyn Collective>) -> Result<()> {
             results.into_iter().collect::<Result<Vec<()>>>()?;
         }
         (None, None) => {
-            rollout_scene(&cfg, &net, &args.scene, args.steps, &args.out, args.vtk, args.png)?;
+            rollout_scene(&cfg, &net, &job)?;
         }
     }
     Ok(())

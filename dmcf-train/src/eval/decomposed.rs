@@ -12,7 +12,7 @@ use dmcf_data::parts::merge_parts;
 use dmcf_data::{read_frames, write_frames, Frame};
 
 use crate::eval::rollout_checks::{check_scene, Watch};
-use crate::eval::{close_bar, write_rollout};
+use crate::eval::{close_bar, write_rollout, RolloutJob};
 use crate::train::config::TrainConfig;
 use crate::train::dataset::SceneData;
 
@@ -53,18 +53,14 @@ fn write_part(
 
 /// Rolls out `scene` for `steps` steps as rank `ex.rank()` of `ex.size()`; see the module.
 /// Returns the merged file (on rank 0, unless `keep_parts`).
-#[allow(clippy::too_many_arguments)]
 pub fn rollout_scene_decomposed(
     cfg: &TrainConfig,
     net: &Network,
-    scene: &Path,
-    steps: usize,
-    out: &Path,
-    vtk: bool,
-    png: bool,
+    job: &RolloutJob,
     keep_parts: bool,
     ex: &dyn Exchange,
 ) -> Result<Option<PathBuf>> {
+    let RolloutJob { scene, steps, out, vtk, png } = *job;
     let (rank, size) = (ex.rank(), ex.size());
     if png && keep_parts {
         bail!("--png draws the whole scene, which needs the merged frames: leave out --parts");

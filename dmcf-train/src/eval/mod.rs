@@ -250,6 +250,17 @@ pub fn print_report(r: &EvalReport) {
     }
 }
 
+/// What `dmcf rollout` is asked for: the scene file (its first frame is the start), the steps,
+/// and where the frames go (with `.vtp`/`.pvd` and PNG frames when asked).
+#[derive(Debug, Clone, Copy)]
+pub struct RolloutJob<'a> {
+    pub scene: &'a Path,
+    pub steps: usize,
+    pub out: &'a Path,
+    pub vtk: bool,
+    pub png: bool,
+}
+
 /// Ends a rollout's progress bar: finished after all `steps`, abandoned after `done` of them.
 pub fn close_bar(bar: &dmcf_data::progress::Progress, done: usize, steps: usize) {
     if done < steps {
@@ -298,15 +309,8 @@ pub fn write_rollout(
 /// `.vtp`/`.pvd` and PNG frames when asked). The frames computed are written also when the
 /// rollout stops early (a non-finite state, Ctrl-C); a rollout that stopped or blew up (particles
 /// left the domain, energy above the stress suite's bound) is an error after the write.
-pub fn rollout_scene(
-    cfg: &TrainConfig,
-    net: &Network,
-    scene: &Path,
-    steps: usize,
-    out: &Path,
-    vtk: bool,
-    png: bool,
-) -> Result<PathBuf> {
+pub fn rollout_scene(cfg: &TrainConfig, net: &Network, job: &RolloutJob) -> Result<PathBuf> {
+    let RolloutJob { scene, steps, out, vtk, png } = *job;
     let sd = SceneData::read(scene, cfg.model.gravity)?;
     for w in crate::eval::rollout_checks::check_scene(&cfg.model, &sd).map_err(anyhow::Error::msg)? {
         eprintln!("warning: {w}");
