@@ -41,6 +41,8 @@ row '`train --set train.steps=0`' "$dmcf" train configs/quickstart.toml --set tr
 row '`train --set train.jitter=-1`' "$dmcf" train configs/quickstart.toml --set train.jitter=-1
 row '`stress --cases sideways`' "$dmcf" stress configs/quickstart.toml --cases sideways
 row '`rollout --steps 0`' "$dmcf" rollout configs/dlf-pretrained.toml --scene $file --steps 0 --out "$tmp/r"
+row '`rollout --slabs 0`' "$dmcf" rollout configs/dlf-pretrained.toml --scene $file --slabs 0 --out "$tmp/r"
+row '`rollout --parts` without `mpirun` or `--slabs`' "$dmcf" rollout configs/dlf-pretrained.toml --scene $file --parts --out "$tmp/r"
 row '`rollout` of a 1D model on a 2D scene' "$dmcf" rollout configs/column1d.toml --checkpoint experiments/column1d-widened/checkpoints/column1d-20k-widegrav/best.ckpt --scene $file --steps 5 --out "$tmp/r1"
 row '`rollout` of the DLF model on a 2D scene (20 steps)' "$dmcf" rollout configs/dlf-pretrained.toml --scene $file --steps 20 --out "$tmp/r2"
 row '`compare --json` to a FIFO' "$dmcf" compare $file $file --json "$tmp/fifo"
