@@ -76,6 +76,15 @@ impl Part {
         self.history.extend(row[7..].iter().map(|&v| v as f32));
     }
 
+    /// Appends row `i` of `src` (same history width).
+    fn copy_row(&mut self, src: &Part, i: usize) {
+        let w = src.history_width;
+        self.ids.push(src.ids[i]);
+        self.pos.push(src.pos[i]);
+        self.vel.push(src.vel[i]);
+        self.history.extend_from_slice(&src.history[i * w..(i + 1) * w]);
+    }
+
     /// The rows in order of id (the order a rollout keeps, whatever arrived when).
     fn sorted(self) -> Part {
         let mut order: Vec<usize> = (0..self.len()).collect();
@@ -141,7 +150,6 @@ fn exchange_rows(part: Part, slabs: &Slabs, halo: f32, exchange: &dyn Exchange) 
     }
     let received = exchange.all_to_all(&send);
     let (mut owned, mut near) = (part.empty_like(), part.empty_like());
-    let mut row = Vec::with_capacity(part.row_len());
     for i in 0..part.len() {
         let p = &part.pos[i];
         let dest = if slabs.owner(p) == me {
@@ -151,9 +159,7 @@ fn exchange_rows(part: Part, slabs: &Slabs, halo: f32, exchange: &dyn Exchange) 
         } else {
             continue;
         };
-        row.clear();
-        part.push_row(i, &mut row);
-        dest.push_from(&row);
+        dest.copy_row(&part, i);
     }
     let w = part.row_len();
     for rows in &received {
