@@ -13,7 +13,8 @@
 //! integration; the peak resident memory (`VmHWM`) is read at the end, and the step's
 //! multiply-adds against the rate this process's GEMM reaches (the floor no kernel beats). With `--chunk ROWS` the
 //! stencils are evaluated `ROWS` queries at a time (edges searched inside each layer and
-//! dropped: bounded memory; the search then counts as layer time). The network is the one
+//! dropped: bounded memory; the search then counts as layer time). `--scene FILE` runs on the first
+//! frame of a scene file (with its walls) instead of a block. The network is the one
 //! trained on ~1-10k-particle scenes: a 1M block is ~1000× its training size.
 
 use std::time::Instant;
@@ -54,6 +55,10 @@ struct Args {
     /// the same state, and how far the two steps' positions lie apart.
     #[arg(long, default_value_t = 0)]
     min_level_points: usize,
+    /// Run on the first frame of this scene file (`.msgpack.zst`, with its walls) instead of a
+    /// block; `--particles` is then ignored.
+    #[arg(long)]
+    scene: Option<std::path::PathBuf>,
 }
 
 /// Peak resident set size of this process, bytes (Linux `VmHWM`; 0 elsewhere).
@@ -111,10 +116,23 @@ fn main() -> anyhow::Result<()> {
         net.finder = dmcf_core::neighbors::FinderKind::KdTree;
     }
     let t0 = Instant::now();
-    let family = Family::Block3d(Block3d { particles: args.particles, particle_radius: 0.025, drop_height: 0.0 });
-    let init = family.scene(0, 0);
-    let scene = Scene { boundary: f32s(&init.boundary), normals: f32s(&init.boundary_normals), gravity: cfg.gravity };
-    let (pos, vel) = (f32s(&init.pos), f32s(&init.vel));
+    let (scene, pos, vel) = match &args.scene {
+        Some(file) => {
+            let frames = dmcf_data::read_frames(file)?;
+            let first = frames.first().ok_or_else(|| anyhow::anyhow!("{}: no frames", file.display()))?;
+            let b = first.boundary.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no walls", file.display()))?;
+            let scene = Scene { boundary: b.pos.clone(), normals: b.normals.clone(), gravity: cfg.gravity };
+            (scene, first.pos.clone(), first.vel.clone())
+        }
+        None => {
+            let family =
+                Family::Block3d(Block3d { particles: args.particles, particle_radius: 0.025, drop_height: 0.0 });
+            let init = family.scene(0, 0);
+            let scene =
+                Scene { boundary: f32s(&init.boundary), normals: f32s(&init.boundary_normals), gravity: cfg.gravity };
+            (scene, f32s(&init.pos), f32s(&init.vel))
+        }
+    };
     let setup = t0.elapsed().as_secs_f64();
 
     // Stability of the rollout (the model was trained on scenes of ~10³ particles): the fastest

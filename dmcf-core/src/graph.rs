@@ -75,7 +75,9 @@ pub struct StepGraph {
     pub chunk_rows: Option<usize>,
     /// Candidate finder of the searches (identical lists; see [`FinderKind`]).
     pub finder: FinderKind,
-    searches: HashMap<(usize, usize), Arc<NeighborSearch>>,
+    /// Search structures by data set and the axes left out (a structure depends on nothing
+    /// else, so queries from several sets share one).
+    searches: HashMap<(usize, [bool; 3]), Arc<NeighborSearch>>,
     /// Sets that are rows of another set: id → (parent id, ascending parent rows).
     subsets: HashMap<usize, (usize, Arc<Vec<u32>>)>,
 }
@@ -116,17 +118,28 @@ impl StepGraph {
         id
     }
 
-    /// The list of (`data`, `queries`) cut from a list on their parent sets, when `queries`
-    /// (and possibly `data`) is a subset and the parents' list exists with the same radius and
+    /// The list of (`data`, `queries`) cut from a list on their parent sets, when `queries`,
+    /// `data` or both are subsets and the list of the parents (or of the data's parent onto
+    /// `queries` themselves) exists with the same radius and
     /// rule, or without dropping coincident points (they are dropped here): each query's run
     /// in the parent's order, data rows outside a data subset left out and the rest renumbered
     /// in ascending order — exactly the searched list.
     fn cut_from_parent(&self, data: usize, queries: usize, radius: f32, ignore: bool) -> Option<NeighborList> {
-        let (q_parent, q_rows) = self.subsets.get(&queries)?;
         let d_sub = self.subsets.get(&data);
         let d_parent = d_sub.map_or(data, |s| s.0);
-        let parent =
-            [ignore, false].iter().find_map(|&ig| self.lists.get(&(d_parent, *q_parent, radius.to_bits(), ig)))?;
+        let find =
+            |q: usize| [ignore, false].iter().find_map(|&ig| self.lists.get(&(d_parent, q, radius.to_bits(), ig)));
+        // The queries' parent's list, or (data a subset) the list of the whole data set onto the
+        // same queries, every query row kept.
+        let whole;
+        let (parent, q_rows) = match self.subsets.get(&queries).and_then(|(p, rows)| Some((find(*p)?, rows))) {
+            Some(found) => found,
+            None => {
+                d_sub?;
+                whole = Arc::new((0..self.sets[queries].len() as u32).collect::<Vec<u32>>());
+                (find(queries)?, &whole)
+            }
+        };
         // Parent data row → row of the data subset (u32::MAX: not in it).
         let renumber: Option<Vec<u32>> = d_sub.map(|(_, rows)| {
             let mut map = vec![u32::MAX; parent.num_data];
@@ -180,6 +193,11 @@ impl StepGraph {
         &self.sets[id]
     }
 
+    /// The rows of set `id` in its parent set (ascending), when it was added as a subset.
+    pub fn subset_rows(&self, id: usize) -> Option<(usize, &[u32])> {
+        self.subsets.get(&id).map(|(parent, rows)| (*parent, &rows[..]))
+    }
+
     pub fn device(&self) -> &Device {
         &self.device
     }
@@ -228,14 +246,15 @@ impl StepGraph {
     fn search(&mut self, data: usize, queries: usize, radius: f32) -> Result<Arc<NeighborSearch>, NeighborError> {
         let (d, q) = (&self.sets[data], &self.sets[queries]);
         check_inputs(d, q, radius)?;
-        if let Some(s) = self.searches.get(&(data, queries)) {
-            return Ok(s.clone());
-        }
         let t0 = Instant::now();
         let flat = if self.reduce_flat_axes { flat_axes(d, q) } else { [false; 3] };
+        if let Some(s) = self.searches.get(&(data, flat)) {
+            self.timings.search += t0.elapsed();
+            return Ok(s.clone());
+        }
         let s = Arc::new(NeighborSearch::with_finder(d, flat, self.finder)?);
         self.timings.search += t0.elapsed();
-        self.searches.insert((data, queries), s.clone());
+        self.searches.insert((data, flat), s.clone());
         Ok(s)
     }
 
@@ -324,7 +343,8 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// Lists of a subset, cut from the parent set's lists, equal the searched lists: queries a
-    /// subset (data the parent or another set), data and queries the same subset, with the
+    /// subset (data the parent or another set), data and queries the same subset, data a subset
+    /// and queries a whole set, with the
     /// parent's rule or dropping coincident points the parent kept; without a parent list the
     /// subset is searched.
     #[test]
@@ -356,8 +376,14 @@ mod tests {
             }
             let cut = g.neighbors(sb, ss, r, false).unwrap();
             assert_eq!(*cut, fixed_radius_search(&b, &sub, r, false).unwrap(), "r {r}");
+            // Data the subset, queries a whole set.
+            g.neighbors(sa, sb, r, false).unwrap();
+            for ignore in [false, true] {
+                let cut = g.neighbors(ss, sb, r, ignore).unwrap();
+                assert_eq!(*cut, fixed_radius_search(&sub, &b, r, ignore).unwrap(), "r {r} ignore {ignore}");
+            }
             // Cut, not searched: no search structure was built for the subset as data.
-            assert!(!g.searches.contains_key(&(ss, ss)));
+            assert!(!g.searches.keys().any(|k| k.0 == ss));
         }
     }
 }

@@ -20,6 +20,7 @@ use crate::graph::StepGraph;
 use crate::network::config::{NetworkConfig, Variant};
 use crate::network::dlf::bias_rows;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
+use crate::network::receptive::{layer_rows, positions_in, Reach};
 use crate::network::rotation::{mean_row, normalising_rotation, rotate_points, rotate_tensor};
 use crate::network::skips::Skips;
 use crate::network::work::Work;
@@ -207,31 +208,6 @@ impl HierNet {
         let used = levels_used(&level_counts, cfg.min_level_points);
         levels.truncate(used);
 
-        // Input stage.
-        let mut ff = with_ones(vel);
-        if cfg.use_acc {
-            let g = Tensor::<1>::from_floats(gravity, &device).unsqueeze::<2>().expand([n as i64, -1]);
-            ff = Tensor::cat(vec![ff, g], 1);
-        }
-        let mut work = Work::default();
-        let st = graph.cconv(&self.fluid_conv.config, fluid_set, levels[0])?;
-        let c_fluid = self.fluid_conv.forward(ff.clone(), &st);
-        work.cconv(&self.fluid_conv.config, &st, n_all);
-        let d_fluid = self.fluid_dense.forward(ff);
-        let (c_obs, dense) = if kept.is_empty() && skips.empty_boundary {
-            (bias_rows(&self.obs_conv, n_all, &device), d_fluid)
-        } else {
-            let bf = boundary_feature_tensor(cfg, &normals, &device);
-            let st = graph.cconv(&self.obs_conv.config, bnd_set, levels[0])?;
-            let c_obs = self.obs_conv.forward(bf.clone(), &st);
-            work.cconv(&self.obs_conv.config, &st, n_all);
-            // A dense over no rows adds no rows (and Burn's matmul rejects empty operands).
-            let dense =
-                if kept.is_empty() { d_fluid } else { Tensor::cat(vec![d_fluid, self.obs_dense.forward(bf)], 0) };
-            (c_obs, dense)
-        };
-        let mut prev = vec![Tensor::cat(vec![c_fluid, c_obs, dense], 1)];
-
         // Neighbour counts of the fluid (level-0 points within r0 of a fluid particle): the
         // loss weights, and the level-0 rows the output layer reads.
         let counts = graph.counts(fluid_set, levels[0], cfg.radii[0], false)?;
@@ -240,7 +216,7 @@ impl HierNet {
         // the walls near it, in level-0 order, so every sum keeps its order; see
         // Skips::unused_rows).
         let last = cfg.channels.len() - 1;
-        let near: Option<(usize, Tensor<1, Int>)> = if skips.unused_rows && last >= 1 {
+        let near: Option<usize> = if skips.unused_rows && last >= 1 {
             let out_r = cfg.output_radius();
             let reach =
                 if out_r == cfg.radii[0] { None } else { Some(graph.counts(fluid_set, levels[0], out_r, false)?) };
@@ -250,31 +226,99 @@ impl HierNet {
             // the kept rows' edges (memory and a copy pass), worth it when the far rows'
             // convolutions they replace are a real share (a large block in its box keeps nearly
             // all of level 0).
-            (4 * rows.len() <= 3 * n_all).then(|| {
-                let idx = int_tensor(&rows, &device);
-                (graph.add_subset(levels[0], rows), idx)
-            })
+            (4 * rows.len() <= 3 * n_all).then(|| graph.add_subset(levels[0], rows))
         } else {
             None
         };
 
-        // Hierarchical layers.
+        // The rows each layer computes: those some later layer reads (the whole levels without
+        // the skip).
         let slots = conv_slots(cfg);
+        let widths: Vec<usize> = cfg.channels.iter().map(|c| c.len().min(used)).collect();
+        let rows = match near {
+            Some(out_rows) if graph.chunk_rows.is_none() => {
+                let reaches: Vec<Vec<Reach>> = (1..cfg.channels.len())
+                    .map(|layer| {
+                        slots
+                            .iter()
+                            .zip(&self.convs)
+                            .filter(|(s, _)| {
+                                s.layer == layer && s.out_level < widths[layer] && s.in_level < widths[layer - 1]
+                            })
+                            .map(|(s, c)| Reach {
+                                out_level: s.out_level,
+                                in_level: s.in_level,
+                                radius: c.config.radius,
+                                ignore_query_point: c.config.ignore_query_point,
+                            })
+                            .collect()
+                    })
+                    .collect();
+                layer_rows(graph, &levels, &widths, &reaches, out_rows)?
+            }
+            // Chunked stencils keep no whole lists to walk back through: the last layer's
+            // rows only.
+            _ => {
+                let mut rows: Vec<Vec<usize>> = widths.iter().map(|&w| levels[..w].to_vec()).collect();
+                if let Some(out_rows) = near {
+                    rows[last][0] = out_rows;
+                }
+                rows
+            }
+        };
+
+        // Input stage.
+        let mut ff = with_ones(vel);
+        if cfg.use_acc {
+            let g = Tensor::<1>::from_floats(gravity, &device).unsqueeze::<2>().expand([n as i64, -1]);
+            ff = Tensor::cat(vec![ff, g], 1);
+        }
+        let mut work = Work::default();
+        // The input stage on the rows layer 1 reads.
+        let rows0 = rows[0][0];
+        let n_rows0 = graph.set(rows0).len();
+        let st = graph.cconv(&self.fluid_conv.config, fluid_set, rows0)?;
+        let c_fluid = self.fluid_conv.forward(ff.clone(), &st);
+        work.cconv(&self.fluid_conv.config, &st, n_rows0);
+        let d_fluid = self.fluid_dense.forward(ff);
+        let (c_obs, dense) = if kept.is_empty() && skips.empty_boundary {
+            (bias_rows(&self.obs_conv, n_rows0, &device), d_fluid)
+        } else {
+            let bf = boundary_feature_tensor(cfg, &normals, &device);
+            let st = graph.cconv(&self.obs_conv.config, bnd_set, rows0)?;
+            let c_obs = self.obs_conv.forward(bf.clone(), &st);
+            work.cconv(&self.obs_conv.config, &st, n_rows0);
+            // A dense over no rows adds no rows (and Burn's matmul rejects empty operands).
+            let dense =
+                if kept.is_empty() { d_fluid } else { Tensor::cat(vec![d_fluid, self.obs_dense.forward(bf)], 0) };
+            (c_obs, dense)
+        };
+        let dense = match positions_in(graph, rows0, levels[0], levels[0]) {
+            Some(p) => dense.select(0, int_tensor(&p, &device)),
+            None => dense,
+        };
+        let mut prev = vec![Tensor::cat(vec![c_fluid, c_obs, dense], 1)];
+
+        // Hierarchical layers, each on its rows, reading the previous layer's rows.
         let dslots = dense_slots(cfg);
         for layer in 1..cfg.channels.len() {
             let activated: Vec<Tensor<2>> = prev.iter().map(|f| relu(f.clone())).collect();
             let mut next = Vec::new();
-            for out_level in 0..cfg.channels[layer].len().min(used) {
-                // The last layer's level 0 only on the rows the output reads.
-                let rows = near.as_ref().filter(|_| layer == last && out_level == 0);
-                let queries = rows.map_or(levels[out_level], |r| r.0);
-                let on_rows = |t: &Tensor<2>| rows.map_or_else(|| t.clone(), |r| t.clone().select(0, r.1.clone()));
+            for out_level in 0..widths[layer] {
+                let queries = rows[layer][out_level];
+                // Where the dense and the residual find the queries' own rows.
+                let own = (out_level < activated.len())
+                    .then(|| positions_in(graph, queries, rows[layer - 1][out_level], levels[out_level]))
+                    .flatten()
+                    .map(|p| int_tensor(&p, &device));
+                let on_rows =
+                    |t: &Tensor<2>| own.as_ref().map_or_else(|| t.clone(), |i| t.clone().select(0, i.clone()));
                 let mut acc: Option<Tensor<2>> = None;
                 for (in_level, x) in activated.iter().enumerate() {
                     let k =
                         slots.iter().position(|s| *s == ConvSlot { layer, out_level, in_level }).expect("slot exists");
                     let conv = &self.convs[k];
-                    let st = graph.cconv(&conv.config, levels[in_level], queries)?;
+                    let st = graph.cconv(&conv.config, rows[layer - 1][in_level], queries)?;
                     let mut y = conv.forward(x.clone(), &st);
                     work.cconv(&conv.config, &st, graph.set(queries).len());
                     if in_level == out_level {
@@ -296,7 +340,7 @@ impl HierNet {
 
         // Output layer on level 0.
         let x = relu(prev.swap_remove(0));
-        let out_set = near.as_ref().map_or(levels[0], |r| r.0);
+        let out_set = rows[last][0];
         let out = match (&self.ascc, &self.out_conv) {
             (Some(a), _) => {
                 let st = graph.ascc(&a.config, out_set)?;

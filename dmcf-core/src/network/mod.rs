@@ -11,6 +11,7 @@ pub mod gns;
 pub mod hierarchy;
 pub mod import;
 pub mod input;
+pub mod receptive;
 pub mod rotation;
 pub mod skips;
 pub mod work;
@@ -251,7 +252,9 @@ mod tests {
     /// over a wide floor (most of it beyond r0 of the fluid, all of it kept by the boundary
     /// filter) give the same Δx and the same gradients (last hidden layer, input layer, output
     /// layer) with the skip on and off, at the default output radius r0 and at 1.5 r0 (the
-    /// rows the output reads are then those within 1.5 r0).
+    /// rows the output reads are then those within 1.5 r0), and the skip leaves out more than
+    /// a third of the convolutions' edges (every layer's far rows; the last layer's alone
+    /// left out 8 %).
     #[test]
     fn unused_rows_skip_is_exact_with_walls() {
         let ad = dev().autodiff();
@@ -287,24 +290,27 @@ mod tests {
                     frame: None,
                 };
                 let mut graph = StepGraph::new(&ad);
-                let dx = net.correction(&input, &mut graph).unwrap().correction;
-                // 12 lists, and with the skip the last layer's 3 onto the rows near the fluid;
-                // a wider output radius (whose list replaces the r0 one, self excluded) adds
-                // the search that finds those rows.
-                let wide = usize::from(output_radius.is_some());
-                assert_eq!(graph.num_lists(), if net.skips.unused_rows { 15 + wide } else { 12 });
+                let out = net.correction(&input, &mut graph).unwrap();
+                let (dx, edges) = (out.correction, out.work.edges);
                 let grads = (dx.clone() * dx.clone()).sum().backward();
                 let h = net.hier.as_ref().unwrap();
                 let g = |p: &Param<Tensor<5>>| crate::testing::values(p.grad(&grads).unwrap());
                 let out =
                     h.ascc.as_ref().map_or_else(|| g(&h.out_conv.as_ref().unwrap().kernel), |a| g(&a.half_kernel));
                 let last = g(&h.convs.last().unwrap().kernel);
-                [crate::testing::values(dx.inner()), out, last, g(&h.fluid_conv.kernel), g(&h.obs_conv.kernel)]
+                let parts =
+                    [crate::testing::values(dx.inner()), out, last, g(&h.fluid_conv.kernel), g(&h.obs_conv.kernel)];
+                (parts, edges)
             };
             net.skips = Skips { unused_rows: false, ..Skips::default() };
-            let full = run(&net);
+            let (full, full_edges) = run(&net);
             net.skips = Skips::default();
-            let skipped = run(&net);
+            let (skipped, skipped_edges) = run(&net);
+            // Every layer leaves the far walls out, not only the last.
+            assert!(
+                3 * skipped_edges < 2 * full_edges,
+                "{variant:?}: {skipped_edges} edges with the skip, {full_edges} without"
+            );
             for (k, (a, b)) in full.iter().zip(&skipped).enumerate() {
                 let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 assert!(scale > 0.0, "{variant:?} part {k}: all zero");

@@ -12,10 +12,12 @@ pub struct Skips {
     pub identity_rotation: bool,
     /// Axes on which every point agrees (1D/2D scenes) are left out of the neighbour search.
     pub flat_axes: bool,
-    /// Level-0 rows no output reads: the output layer reads level 0 within its radius r0 of
-    /// the fluid, so the last hierarchical layer's level 0 and the output layer run on the
-    /// fluid and the boundary particles within r0 of it only (the far walls drop out), when
-    /// that drops at least a quarter of level 0.
+    /// Rows no output reads: the output layer reads level 0 within its radius r0 of the
+    /// fluid, so the output layer and the last hierarchical layer's level 0 run on the fluid
+    /// and the boundary particles within r0 of it only, and every earlier layer on the rows
+    /// of each level that a later layer's convolutions reach from its own rows
+    /// ([`crate::network::receptive`]): the far walls and coarse nodes drop out, each set
+    /// where that drops at least a quarter of its level.
     pub unused_rows: bool,
 }
 
