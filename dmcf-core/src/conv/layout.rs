@@ -34,11 +34,19 @@ pub fn layout_for(cin: usize, cout: usize) -> TapLayout {
     }
 }
 
+/// Largest `[M, K·Cout]` intermediate whose scattered reads the transposed layout takes at the
+/// cost of cached ones (16 MiB of f32, half a server core complex's last-level cache).
+pub const TRANSPOSED_CACHED_ELEMS: usize = 1 << 22;
+
 /// The layout the fused kernel uses for `cin → cout` channels over `num_sources` data points and
 /// `kernel_volume` cells: transposed when it moves fewer channels per tap (`cout < cin`) and its
-/// `[M, K·Cout]` intermediate fits [`TRANSPOSED_MAX_ELEMS`].
+/// `[M, K·Cout]` intermediate fits [`TRANSPOSED_MAX_ELEMS`] — and, where that intermediate
+/// outgrows the cache ([`TRANSPOSED_CACHED_ELEMS`]), only for `cin ≥ 4·cout`: each tap then
+/// reads its `cout` values from memory, which costs more than im2col's `cin` multiply-adds into
+/// a cached row until `cin` is several times `cout` (docs/performance.md, *The two layouts*).
 pub fn fused_layout(num_sources: usize, kernel_volume: usize, cin: usize, cout: usize) -> TapLayout {
-    if cin > cout && num_sources * kernel_volume * cout <= TRANSPOSED_MAX_ELEMS {
+    let h = num_sources * kernel_volume * cout;
+    if cin > cout && h <= TRANSPOSED_MAX_ELEMS && (h <= TRANSPOSED_CACHED_ELEMS || cin >= 4 * cout) {
         TapLayout::Transposed
     } else {
         TapLayout::Im2col
@@ -57,5 +65,10 @@ mod tests {
         assert_eq!(fused_layout(1000, 216, 32, 3), TapLayout::Transposed);
         assert_eq!(fused_layout(1 << 20, 1 << 10, 32, 3), TapLayout::Im2col, "an intermediate over the bound");
         assert_eq!(fused_layout(10, 8, 3, 32), TapLayout::Im2col);
+        // Beyond the cache only where cin ≥ 4·cout.
+        assert_eq!(fused_layout(30_000, 64, 24, 4), TapLayout::Transposed);
+        assert_eq!(fused_layout(30_000, 64, 24, 8), TapLayout::Im2col);
+        assert_eq!(fused_layout(30_000, 64, 16, 8), TapLayout::Im2col);
+        assert_eq!(fused_layout(3_000, 64, 16, 8), TapLayout::Transposed, "an intermediate in the cache");
     }
 }

@@ -314,13 +314,27 @@ fn from_transposed_kernel<T: Real>(wt: &[T], kv: usize, cin: usize, cout: usize)
 
 /// The layer: `f` `[M, Cin]`, `w` `[K·Cin, Cout]` → `[N, Cout]` (row-major).
 pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: usize, kind: ConvKind) -> Vec<T> {
+    forward_in(layout(stencil, cin, cout), stencil, f, w, cin, cout, kind)
+}
+
+/// [`forward`] in the given layout (both give the same result up to float rounding; the
+/// layouts' benchmark, `examples/layout_ab.rs`, compares their times).
+pub fn forward_in<T: Real>(
+    layout: TapLayout,
+    stencil: &Stencil,
+    f: &[T],
+    w: &[T],
+    cin: usize,
+    cout: usize,
+    kind: ConvKind,
+) -> Vec<T> {
     check(stencil, f.len(), w.len(), cin, cout, kind);
     let (n, m, kv) = (stencil.num_queries, stencil.num_sources, stencil.kernel_volume);
     let mut out = vec![T::default(); n * cout];
     if n == 0 || !stencil.has_edges() {
         return out;
     }
-    match layout(stencil, cin, cout) {
+    match layout {
         TapLayout::Im2col => {
             let kc = kv * cin;
             let tile = tile_rows(kc);
@@ -364,6 +378,19 @@ pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: u
 
 /// `∂L/∂f` `[M, Cin]` from `g = ∂L/∂out` `[N, Cout]` (the kernel `w` `[K·Cin, Cout]` fixed).
 pub fn grad_features<T: Real>(stencil: &Stencil, w: &[T], g: &[T], cin: usize, cout: usize, kind: ConvKind) -> Vec<T> {
+    grad_features_in(layout(stencil, cin, cout), stencil, w, g, cin, cout, kind)
+}
+
+/// [`grad_features`] in the given layout.
+pub fn grad_features_in<T: Real>(
+    layout: TapLayout,
+    stencil: &Stencil,
+    w: &[T],
+    g: &[T],
+    cin: usize,
+    cout: usize,
+    kind: ConvKind,
+) -> Vec<T> {
     let (n, m, kv) = (stencil.num_queries, stencil.num_sources, stencil.kernel_volume);
     check(stencil, m * cin, w.len(), cin, cout, kind);
     assert_eq!(g.len(), n * cout, "gradient: {} values for {n} × {cout}", g.len());
@@ -372,7 +399,7 @@ pub fn grad_features<T: Real>(stencil: &Stencil, w: &[T], g: &[T], cin: usize, c
     if n == 0 || m == 0 || !stencil.has_edges() {
         return df;
     }
-    match layout(stencil, cin, cout) {
+    match layout {
         TapLayout::Im2col => {
             let kc = kv * cin;
             let rows = block_rows(kc, n);
@@ -420,6 +447,19 @@ pub fn grad_features<T: Real>(stencil: &Stencil, w: &[T], g: &[T], cin: usize, c
 
 /// `∂L/∂W` `[K·Cin, Cout]` from `g = ∂L/∂out` `[N, Cout]` (the features `f` `[M, Cin]` fixed).
 pub fn grad_kernel<T: Real>(stencil: &Stencil, f: &[T], g: &[T], cin: usize, cout: usize, kind: ConvKind) -> Vec<T> {
+    grad_kernel_in(layout(stencil, cin, cout), stencil, f, g, cin, cout, kind)
+}
+
+/// [`grad_kernel`] in the given layout.
+pub fn grad_kernel_in<T: Real>(
+    layout: TapLayout,
+    stencil: &Stencil,
+    f: &[T],
+    g: &[T],
+    cin: usize,
+    cout: usize,
+    kind: ConvKind,
+) -> Vec<T> {
     let (n, m, kv) = (stencil.num_queries, stencil.num_sources, stencil.kernel_volume);
     check(stencil, f.len(), kv * cin * cout, cin, cout, kind);
     assert_eq!(g.len(), n * cout, "gradient: {} values for {n} × {cout}", g.len());
@@ -428,7 +468,7 @@ pub fn grad_kernel<T: Real>(stencil: &Stencil, f: &[T], g: &[T], cin: usize, cou
     if n == 0 || m == 0 || !stencil.has_edges() {
         return dw;
     }
-    match layout(stencil, cin, cout) {
+    match layout {
         TapLayout::Im2col => {
             let kc = kv * cin;
             let rows = block_rows(kc, n);
