@@ -105,13 +105,18 @@ impl StepGraph {
     }
 
     /// Adds the set of rows `rows` (ascending) of set `parent`; returns its id. Its lists are
-    /// cut from the parent's lists where those exist (the same lists a search returns).
+    /// cut from the parent's lists where those exist (the same lists a search returns). The same
+    /// rows of the same parent added again are the same set (its lists are shared, not searched
+    /// again).
     ///
     /// # Panics
     /// When `rows` is not ascending or addresses a row the parent lacks (a caller's bug).
     pub fn add_subset(&mut self, parent: usize, rows: Vec<u32>) -> usize {
         let of = &self.sets[parent];
         assert!(rows.windows(2).all(|w| w[0] < w[1]) && rows.last().is_none_or(|&r| (r as usize) < of.len()));
+        if let Some((&id, _)) = self.subsets.iter().find(|(_, (p, r))| *p == parent && **r == rows) {
+            return id;
+        }
         let points = rows.iter().map(|&r| of[r as usize]).collect();
         let id = self.add_set(points);
         self.subsets.insert(id, (parent, Arc::new(rows)));
@@ -363,6 +368,8 @@ mod tests {
         let (sa, sb) = (g.add_set(a.clone()), g.add_set(b.clone()));
         let ss = g.add_subset(sa, rows.clone());
         assert_eq!(g.set(ss), &sub[..]);
+        assert_eq!(g.add_subset(sa, rows.clone()), ss, "the same rows again are the same set");
+        assert_ne!(g.add_subset(sa, rows[1..].to_vec()), ss);
         // Without parent lists: searched.
         assert_eq!(*g.neighbors(sb, ss, 0.15, false).unwrap(), fixed_radius_search(&b, &sub, 0.15, false).unwrap());
         for r in [0.1f32, 0.2] {
