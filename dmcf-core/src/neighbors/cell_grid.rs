@@ -18,6 +18,15 @@ use super::points::{bbox, Point};
 pub const SUBDIVISION: f32 = 2.0;
 
 /// Data points sorted into cells for one search radius.
+/// The exact inclusion rule: `|p − x|² ≤ r2` in f32 (as [`crate::neighbors::rel_and_dist2`])
+/// and, with `ignore_query_point`, `p ≠ x`.
+#[inline(always)]
+fn accepts(p: &Point, x: &Point, r2: f32, ignore_query_point: bool) -> bool {
+    let d = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
+    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    (d2 <= r2) & !(ignore_query_point & (p == x))
+}
+
 #[derive(Debug)]
 pub struct CellGrid {
     /// Radius the grid was built for, metres.
@@ -126,35 +135,67 @@ impl CellGrid {
     /// How many points [`CellGrid::find`] would return.
     pub fn count(&self, x: &Point, r2: f32, ignore_query_point: bool) -> usize {
         let mut n = 0;
-        self.visit(x, r2, ignore_query_point, |_| n += 1);
+        for (a, b) in self.runs(x, r2) {
+            for p in &self.points[a..b] {
+                // Branch-free: about a quarter of the candidates are hits, in no pattern a
+                // branch predictor finds.
+                n += usize::from(accepts(p, x, r2, ignore_query_point));
+            }
+        }
         n
+    }
+
+    /// The original rows that [`CellGrid::find`] returns, in its order, written into `buf`
+    /// (grown to the query's candidate count where shorter). Branch-free: every candidate is
+    /// written, and the next one overwrites it unless it was a hit.
+    pub fn fill<'b>(&self, x: &Point, r2: f32, ignore_query_point: bool, buf: &'b mut Vec<u32>) -> &'b [u32] {
+        let candidates: usize = self.runs(x, r2).map(|(a, b)| b - a).sum();
+        if buf.len() < candidates {
+            buf.resize(candidates, 0);
+        }
+        let mut n = 0;
+        for (a, b) in self.runs(x, r2) {
+            for (p, &id) in self.points[a..b].iter().zip(&self.ids[a..b]) {
+                buf[n] = id;
+                n += usize::from(accepts(p, x, r2, ignore_query_point));
+            }
+        }
+        &buf[..n]
     }
 
     /// Calls `f` with the original row of every point [`CellGrid::find`] returns, in its order.
     #[inline]
     pub fn visit(&self, x: &Point, r2: f32, ignore_query_point: bool, mut f: impl FnMut(u32)) {
-        debug_assert!(r2 <= self.radius * self.radius * (1.0 + 1e-4));
-        // Widened so that rounding in the cell arithmetic cannot drop a point the exact test
-        // below accepts.
-        let reach = r2.sqrt() * (1.0 + 1e-5) + f32::MIN_POSITIVE;
-        let (Some((x0, x1)), Some((y0, y1)), Some((z0, z1))) =
-            (self.axis_range(x[0], reach, 0), self.axis_range(x[1], reach, 1), self.axis_range(x[2], reach, 2))
-        else {
-            return;
-        };
-        for cz in z0..=z1 {
-            for cy in y0..=y1 {
-                let row = (cz * self.dims[1] + cy) * self.dims[0];
-                let (a, b) = (self.start[row + x0] as usize, self.start[row + x1 + 1] as usize);
-                for (p, &id) in self.points[a..b].iter().zip(&self.ids[a..b]) {
-                    let d = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
-                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    if d2 <= r2 && !(ignore_query_point && p == x) {
-                        f(id);
-                    }
+        for (a, b) in self.runs(x, r2) {
+            for (p, &id) in self.points[a..b].iter().zip(&self.ids[a..b]) {
+                if accepts(p, x, r2, ignore_query_point) {
+                    f(id);
                 }
             }
         }
+    }
+
+    /// The runs `(start, end)` of sorted points that hold every candidate of a query at `x`
+    /// within `√r2`: one per (y, z) row of cells its ball touches.
+    #[inline]
+    fn runs(&self, x: &Point, r2: f32) -> impl Iterator<Item = (usize, usize)> + '_ {
+        debug_assert!(r2 <= self.radius * self.radius * (1.0 + 1e-4));
+        // Widened so that rounding in the cell arithmetic cannot drop a point the exact test
+        // accepts.
+        let reach = r2.sqrt() * (1.0 + 1e-5) + f32::MIN_POSITIVE;
+        let ranges =
+            match (self.axis_range(x[0], reach, 0), self.axis_range(x[1], reach, 1), self.axis_range(x[2], reach, 2)) {
+                (Some(rx), Some(ry), Some(rz)) => Some((rx, ry, rz)),
+                _ => None,
+            };
+        ranges.into_iter().flat_map(move |((x0, x1), (y0, y1), (z0, z1))| {
+            (z0..=z1).flat_map(move |cz| {
+                (y0..=y1).map(move |cy| {
+                    let row = (cz * self.dims[1] + cy) * self.dims[0];
+                    (self.start[row + x0] as usize, self.start[row + x1 + 1] as usize)
+                })
+            })
+        })
     }
 }
 

@@ -281,17 +281,13 @@ fn search_grid(grid: &CellGrid, data: &[Point], queries: &[Point], radius: f32, 
     const BLOCK: usize = 256;
     let ranges: Vec<_> = (0..queries.len()).step_by(BLOCK).map(|q0| q0..(q0 + BLOCK).min(queries.len())).collect();
     let runs = split_runs(&mut indices, &mut rel, &mut dist2, ranges.iter().map(|q| offsets[q.end] - offsets[q.start]));
-    ranges.into_par_iter().zip(runs).for_each(|(range, (idx, rel, d2))| {
+    ranges.into_par_iter().zip(runs).for_each_init(Vec::new, |buf, (range, (idx, rel, d2))| {
         let base = offsets[range.start];
         for i in range {
             let x = &queries[i];
             let run = offsets[i] - base..offsets[i + 1] - base;
             let slot = &mut idx[run.clone()];
-            let mut n = 0;
-            grid.visit(x, r2, ignore, |j| {
-                slot[n] = j;
-                n += 1;
-            });
+            slot.copy_from_slice(grid.fill(x, r2, ignore, buf));
             slot.sort_unstable();
             for ((&j, d), dd) in slot.iter().zip(&mut rel[run.clone()]).zip(&mut d2[run]) {
                 (*d, *dd) = rel_and_dist2(&data[j as usize], x);
