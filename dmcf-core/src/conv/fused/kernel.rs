@@ -94,13 +94,14 @@ pub fn layout(stencil: &Stencil, cin: usize, cout: usize) -> TapLayout {
     crate::conv::layout::fused_layout(stencil.num_sources, stencil.kernel_volume, cin, cout)
 }
 
-/// Elements of one forward im2col tile, filled and multiplied by one thread: 64 Ki (256 KiB of
-/// f32), so that the fill, the GEMM's packing and its kernel find it in the core's cache.
-pub const TILE_ELEMS: usize = 1 << 16;
+/// Elements of one forward im2col tile, filled and multiplied by one thread: 256 Ki (1 MiB of
+/// f32, a core's L2 here), so that the fill, the GEMM's packing and its kernel find it in the
+/// core's cache while the packing of the kernel `W`, repeated per tile, stays a small share.
+pub const TILE_ELEMS: usize = 1 << 18;
 
 /// Query rows per forward im2col tile for `kc = K·Cin` columns.
 fn tile_rows(kc: usize) -> usize {
-    (TILE_ELEMS / kc.max(1)).clamp(4, 256)
+    (TILE_ELEMS / kc.max(1)).clamp(4, 1024)
 }
 
 /// Query rows per im2col block for `kc = K·Cin` columns.
