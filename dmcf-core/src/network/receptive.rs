@@ -52,6 +52,17 @@ pub fn layer_rows(
             let mut read = vec![false; n];
             for reach in reaches[layer - 1].iter().filter(|r| r.in_level == l) {
                 let queries = rows[layer][reach.out_level];
+                let whole = levels[reach.out_level];
+                // Where an earlier layer reads the same level onto the same level, it will ask
+                // for a list onto more of it (its rows hold these): for a third of the level or
+                // more, search the whole level's list once and cut both from it.
+                let earlier = reaches[..layer - 1].iter().flatten().any(|r| {
+                    (r.in_level, r.out_level, r.radius.to_bits(), r.ignore_query_point)
+                        == (l, reach.out_level, reach.radius.to_bits(), reach.ignore_query_point)
+                });
+                if earlier && queries != whole && 3 * graph.set(queries).len() >= graph.set(whole).len() {
+                    graph.neighbors(levels[l], whole, reach.radius, reach.ignore_query_point)?;
+                }
                 let nl = graph.neighbors(levels[l], queries, reach.radius, reach.ignore_query_point)?;
                 for &j in &nl.indices {
                     read[j as usize] = true;
@@ -110,7 +121,8 @@ mod tests {
     use burn::tensor::Device;
 
     /// A chain of points along x, 0.1 apart: two layers with reach 0.15 from the rows {0}
-    /// keep rows 0..=1 for the middle layer and 0..=2 for the first.
+    /// keep rows 0..=1 for the middle layer and 0..=2 for the first (each list searched for
+    /// its own rows: two lists).
     #[test]
     fn rows_grow_by_each_layers_reach() {
         #[allow(deprecated)]
@@ -122,13 +134,24 @@ mod tests {
         let rows = layer_rows(&mut g, &[level], &[1, 1, 1], &[vec![reach], vec![reach]], first).unwrap();
         let of = |g: &StepGraph, s: usize| g.subset_rows(s).map(|(_, r)| r.to_vec());
         assert_eq!(rows[2][0], first);
+        assert_eq!(g.num_lists(), 2);
         assert_eq!(of(&g, rows[1][0]), Some(vec![0, 1]));
         assert_eq!(of(&g, rows[0][0]), Some(vec![0, 1, 2]));
         assert_eq!(positions_in(&g, rows[2][0], rows[0][0], level), Some(vec![0]));
         assert_eq!(positions_in(&g, rows[1][0], level, level), Some(vec![0, 1]));
         assert_eq!(positions_in(&g, level, level, level), None);
+        // Rows of a third of the level or more, which an earlier layer also reads onto: the
+        // whole level's list is searched once, both layers' lists are cut from it.
+        let mut g = StepGraph::new(&device);
+        let level = g.add_set((0..20).map(|i| [i as f32 * 0.1, 0.0, 0.0]).collect());
+        let first = g.add_subset(level, (0..8).collect());
+        let rows = layer_rows(&mut g, &[level], &[1, 1, 1], &[vec![reach], vec![reach]], first).unwrap();
+        assert_eq!(of(&g, rows[1][0]), Some((0..9).collect()));
+        assert_eq!(of(&g, rows[0][0]), Some((0..10).collect()));
+        assert_eq!(g.num_lists(), 3, "the whole level's list and the two cut from it");
         // Reaching three quarters of the level or more keeps the whole level.
         let wide = Reach { radius: 1.6, ..reach };
+        let first = g.add_subset(level, vec![0]);
         let rows = layer_rows(&mut g, &[level], &[1, 1], &[vec![wide]], first).unwrap();
         assert_eq!(rows[0][0], level);
     }

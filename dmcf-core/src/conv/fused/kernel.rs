@@ -46,6 +46,8 @@ macro_rules! with_channels {
             4 => $f::<$t, 4>($($arg),*),
             8 => $f::<$t, 8>($($arg),*),
             16 => $f::<$t, 16>($($arg),*),
+            // The hierarchical networks' input stage: 3 × 8 channels.
+            24 => $f::<$t, 24>($($arg),*),
             32 => $f::<$t, 32>($($arg),*),
             _ => $f::<$t, 0>($($arg),*),
         }
