@@ -20,7 +20,7 @@ use crate::graph::StepGraph;
 use crate::network::config::{NetworkConfig, Variant};
 use crate::network::dlf::bias_rows;
 use crate::network::input::{check_input, with_ones, NetworkError, StepInput, StepOutput};
-use crate::network::receptive::{layer_rows, positions_in, Reach};
+use crate::network::receptive::{layer_rows, positions_in, whole_levels, Reach};
 use crate::network::rotation::{mean_row, normalising_rotation, rotate_points, rotate_tensor};
 use crate::network::skips::Skips;
 use crate::network::work::Work;
@@ -258,13 +258,7 @@ impl HierNet {
             }
             // Chunked stencils keep no whole lists to walk back through: the last layer's
             // rows only.
-            _ => {
-                let mut rows: Vec<Vec<usize>> = widths.iter().map(|&w| levels[..w].to_vec()).collect();
-                if let Some(out_rows) = near {
-                    rows[last][0] = out_rows;
-                }
-                rows
-            }
+            _ => whole_levels(&levels, &widths, near),
         };
 
         // Input stage.

@@ -44,8 +44,7 @@ pub fn layer_rows(
 ) -> Result<Vec<Vec<usize>>, NeighborError> {
     assert_eq!(reaches.len() + 1, widths.len(), "one list of convolutions per hidden layer");
     let last = widths.len() - 1;
-    let mut rows: Vec<Vec<usize>> = widths.iter().map(|&w| levels[..w].to_vec()).collect();
-    rows[last][0] = last_rows;
+    let mut rows = whole_levels(levels, widths, Some(last_rows));
     for layer in (1..=last).rev() {
         for l in 0..widths[layer - 1] {
             let n = graph.set(levels[l]).len();
@@ -82,6 +81,16 @@ pub fn layer_rows(
         }
     }
     Ok(rows)
+}
+
+/// Every layer on its whole levels (`rows[layer][level] = levels[level]`), the last layer's
+/// level 0 on `last_rows` where given: the rows without the walk back.
+pub fn whole_levels(levels: &[usize], widths: &[usize], last_rows: Option<usize>) -> Vec<Vec<usize>> {
+    let mut rows: Vec<Vec<usize>> = widths.iter().map(|&w| levels[..w].to_vec()).collect();
+    if let (Some(r), Some(last)) = (last_rows, rows.last_mut()) {
+        last[0] = r;
+    }
+    rows
 }
 
 /// Positions of the rows of set `sub` inside set `sup`, both the rows of one level (subsets of
