@@ -101,10 +101,11 @@ fn main() -> anyhow::Result<()> {
         rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global()?;
     }
     let dev = device(args.backend).map_err(anyhow::Error::msg)?;
-    if args.chunk > 0 && !dmcf_core::device::is_host_cpu(&dev) {
-        // A chunked stencil searches its edges inside the fused kernel; the generic path needs
-        // the whole tap list (it chunks its own buffers instead).
-        anyhow::bail!("--chunk runs on the host CPU backends (ndarray, flex) only");
+    if args.chunk > 0 && !dmcf_core::device::has_fused_kernel(&dev) {
+        // A chunked stencil searches its edges inside the fused kernels (the host one, and on
+        // wgpu the CubeCL ones, one chunk of taps on the device at a time); the generic path
+        // needs the whole tap list (it chunks its own buffers instead).
+        anyhow::bail!("--chunk runs where the fused kernel does (ndarray, flex, wgpu) only");
     }
     let cfg = NetworkConfig::preset(Preset::Liquid3d);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");

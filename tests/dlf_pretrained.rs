@@ -18,7 +18,7 @@ fn dlf_pretrained_reproduces_the_original_rollout() {
     reproduces_the_original_rollout(BackendKind::Ndarray);
 }
 
-/// The same on the wgpu backend (the generic tensor-op path; `--features wgpu`, needs a Vulkan
+/// The same on the wgpu backend (the CubeCL kernels; `--features wgpu`, needs a Vulkan
 /// driver: Mesa's lavapipe will do).
 #[cfg(feature = "wgpu")]
 #[test]

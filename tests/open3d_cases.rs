@@ -1,6 +1,7 @@
 //! Every Open3D `ContinuousConv` / DMCF ASCC case of `tests/fixtures/cconv` (01–07b): our
 //! neighbour counts equal Open3D's exactly and our outputs equal `expected` within
-//! `|out − expected| ≤ 1e-5·max|expected| + 1e-4·|expected|`.
+//! `|out − expected| ≤ 1e-5·max|expected| + 1e-4·|expected|`. On the CPU (the fused host
+//! kernel) and, with `--features wgpu`, on wgpu (the CubeCL kernels; `mod on_wgpu`).
 
 mod common;
 
@@ -33,10 +34,9 @@ fn enum_of<T: serde::de::DeserializeOwned>(v: &Value) -> T {
     serde_json::from_value(v.clone()).unwrap()
 }
 
-/// Runs one case and returns the worst error/bound ratio.
-fn run(c: &Case) -> f64 {
-    #[allow(deprecated)]
-    let device = Device::ndarray();
+/// Runs one case on `device` and returns the worst error/bound ratio.
+fn run(c: &Case, device: &Device) -> f64 {
+    let device = device.clone();
     let j = &c.json;
     let (_, extent) = c.fx.f32("extent");
     let radius = extent[0] * 0.5;
@@ -101,19 +101,38 @@ fn run(c: &Case) -> f64 {
     };
     let got: Vec<f32> = result.into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
     let ratio = worst_ratio(&got, &c.fx.f32("expected").1);
-    eprintln!("case {}: worst |err|/bound = {ratio:.4}", c.name);
+    eprintln!("case {} on {device:?}: worst |err|/bound = {ratio:.4}", c.name);
     ratio
 }
 
+/// One test per case on the CPU, and the same in `on_wgpu` with `--features wgpu`.
 macro_rules! cases {
-    ($($test:ident => $name:literal),* $(,)?) => {$(
-        #[test]
-        fn $test() {
-            let c = case($name);
-            let r = run(&c);
-            assert!(r <= 1.0, "case {}: error exceeds the tolerance by {r:.3}×", c.name);
+    ($($test:ident => $name:literal),* $(,)?) => {
+        $(
+            #[test]
+            fn $test() {
+                #[allow(deprecated)]
+                check($name, &Device::ndarray());
+            }
+        )*
+
+        #[cfg(feature = "wgpu")]
+        mod on_wgpu {
+            $(
+                #[test]
+                fn $test() {
+                    let device = dmcf_core::device::device(dmcf_core::device::BackendKind::Wgpu).unwrap();
+                    super::check($name, &device);
+                }
+            )*
         }
-    )*};
+    };
+}
+
+fn check(name: &'static str, device: &Device) {
+    let c = case(name);
+    let r = run(&c, device);
+    assert!(r <= 1.0, "case {}: error exceeds the tolerance by {r:.3}×", c.name);
 }
 
 cases! {

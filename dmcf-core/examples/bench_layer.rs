@@ -45,7 +45,8 @@ struct Args {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
-    /// Use the generic tensor-op path (select / select_assign) instead of the fused kernel.
+    /// Use the generic tensor-op path (select / select_assign on the CPU, gather / scatter on a
+    /// GPU) instead of the fused kernel (the host kernel on the CPU, the CubeCL kernels on wgpu).
     #[arg(long)]
     generic: bool,
 }
@@ -118,7 +119,10 @@ fn main() {
             let (mut a, mut b) =
                 (DeviceStencil::new(shared.clone(), &dev, DType::F32), DeviceStencil::new(shared, &ad, DType::F32));
             if args.generic {
-                (a, b) = (a.with_index_mode(IndexMode::Select), b.with_index_mode(IndexMode::Select));
+                // Select on the CPU; on a GPU gather/scatter (select_assign was measured wrong there).
+                let mode =
+                    if dmcf_core::device::is_host_cpu(&dev) { IndexMode::Select } else { IndexMode::GatherScatter };
+                (a, b) = (a.with_index_mode(mode), b.with_index_mode(mode));
             }
             let (cin, cout) = if ascc { (32, 3) } else { (8, 32) };
             a.prepare(cin, cout);

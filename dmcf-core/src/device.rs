@@ -121,6 +121,23 @@ pub fn is_host_cpu(device: &Device) -> bool {
     is_ndarray(device)
 }
 
+/// Whether `device` (with or without autodiff) is on Burn's CubeCL backend (wgpu), which runs
+/// the fused convolution as CubeCL kernels (`--features wgpu`).
+pub fn is_cube(device: &Device) -> bool {
+    #[cfg(feature = "wgpu")]
+    return matches!(device.clone().inner().as_dispatch(), burn::backend::DispatchDevice::Cube(_));
+    #[cfg(not(feature = "wgpu"))]
+    {
+        let _ = device;
+        false
+    }
+}
+
+/// Whether the fused convolution runs on `device`: the host CPU backends and the CubeCL one.
+pub fn has_fused_kernel(device: &Device) -> bool {
+    is_host_cpu(device) || is_cube(device)
+}
+
 /// Reads a float tensor back to the host as `f32` values (row-major), whatever its dtype.
 pub fn host_f32<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().try_into_vec::<f32>().expect("a float tensor converted to f32 reads back as f32")

@@ -13,9 +13,11 @@ use super::stencil::Stencil;
 /// How the per-tap gather and scatter-add are executed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IndexMode {
-    /// The fused host kernel ([`crate::conv::fused::kernel`] behind [`crate::conv::fused`]): taps computed
-    /// edge by edge inside the kernel, one GEMM per block of queries, no tap arrays and no
-    /// `[T, C]` intermediate. Host CPU backends only (NdArray, Flex); the default there.
+    /// The fused kernel behind [`crate::conv::fused`]. On the host CPU backends (NdArray, Flex)
+    /// [`crate::conv::fused::kernel`]: taps computed edge by edge inside the kernel, one GEMM
+    /// per block of queries, no tap arrays and no `[T, C]` intermediate. On wgpu
+    /// (`--features wgpu`) CubeCL kernels over the taps uploaded once per stencil. The default
+    /// on both.
     Fused,
     /// `select` / `select_assign(Add)` with 1D indices, in plain tensor ops.
     Select,
@@ -25,10 +27,10 @@ pub enum IndexMode {
 }
 
 impl IndexMode {
-    /// The mode for a device: [`IndexMode::Fused`] on the host CPU backends (NdArray, Flex),
-    /// [`IndexMode::GatherScatter`] elsewhere.
+    /// The mode for a device: [`IndexMode::Fused`] where the fused kernel runs (the host CPU
+    /// backends, and wgpu with `--features wgpu`), [`IndexMode::GatherScatter`] elsewhere.
     pub fn for_device(device: &Device) -> Self {
-        if crate::device::is_host_cpu(device) {
+        if crate::device::has_fused_kernel(device) {
             IndexMode::Fused
         } else {
             IndexMode::GatherScatter
@@ -149,8 +151,8 @@ impl DeviceStencil {
     /// If `Fused` is asked for on a device without the fused kernel.
     pub fn with_index_mode(mut self, mode: IndexMode) -> Self {
         assert!(
-            mode != IndexMode::Fused || crate::device::is_host_cpu(&self.device),
-            "the fused tap kernel runs on the host CPU backends (NdArray, Flex) only"
+            mode != IndexMode::Fused || crate::device::has_fused_kernel(&self.device),
+            "the fused tap kernel runs on the host CPU backends (NdArray, Flex) and on wgpu only"
         );
         self.index_mode = mode;
         self
@@ -195,6 +197,11 @@ impl DeviceStencil {
     /// use), so that timings of the first forward measure the convolution alone.
     pub fn prepare(&self, cin: usize, cout: usize) {
         match self.index_mode {
+            // The GPU kernels read the taps in their three orders, uploaded once.
+            IndexMode::Fused if !crate::device::is_host_cpu(&self.device) => {
+                #[cfg(feature = "wgpu")]
+                crate::conv::fused::upload_taps(&self.host, &self.device, self.dtype);
+            }
             IndexMode::Fused => {
                 if self.device.is_autodiff()
                     && super::layout::fused_layout(self.host.num_sources, self.host.kernel_volume, cin, cout)

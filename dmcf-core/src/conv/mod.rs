@@ -4,13 +4,14 @@
 //! - [`stencil`]: a neighbour list under one filter, host-side only ([`Stencil`]);
 //! - [`device_stencil`]: a stencil made ready for one device ([`DeviceStencil`], [`IndexMode`]);
 //! - [`generic`]: the tensor-op path that runs and differentiates on every backend;
+//! - [`tap_orders`]: the taps grouped by query, source and cell, for the GPU kernels;
 //! - [`fused`]: the fused host kernel as a Burn backend extension, in the shape of Burn's
 //!   custom-kernel example: `mod.rs` (the extension trait and its entry point), `host` (the op
 //!   on the CPU backends' tensors), `backward` (its autodiff rule), `kernel` (the numerics:
 //!   taps edge by edge, im2col rows) and `gemm` (the dense part).
 //!
 //! This file is the one place that knows both paths: [`conv_taps`] and [`ascc_taps`] check the
-//! shapes and send the work to the fused kernel on the host CPU backends
+//! shapes and send the work to the fused kernel on the host CPU backends and on wgpu
 //! ([`IndexMode::Fused`]) and to the generic path everywhere else. Nothing below it imports it.
 
 pub mod device_stencil;
@@ -18,6 +19,7 @@ pub mod fused;
 pub mod generic;
 pub mod layout;
 pub mod stencil;
+pub mod tap_orders;
 
 use burn::tensor::Tensor;
 

@@ -13,7 +13,8 @@
 //! This file is host-only: no tensors. [`super::device_stencil::DeviceStencil`] prepares a
 //! stencil for one device, and [`super::generic`] convolves with it in plain tensor ops.
 
-use std::sync::{Arc, OnceLock};
+use std::any::Any;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use rayon::prelude::*;
 
@@ -44,6 +45,8 @@ pub struct Stencil {
     importance_sum: OnceLock<Vec<f32>>,
     taps: OnceLock<TapList>,
     reverse: OnceLock<ReverseEdges>,
+    /// What a device kernel derived from this stencil (see [`Stencil::device_cache`]).
+    device_data: Mutex<Vec<Arc<dyn Any + Send + Sync>>>,
 }
 
 /// Where a chunked stencil's edges come from: a tree over the data set, queried `rows` queries
@@ -171,6 +174,7 @@ impl Stencil {
             importance_sum: OnceLock::new(),
             taps: OnceLock::new(),
             reverse: OnceLock::new(),
+            device_data: Mutex::new(Vec::new()),
         }
     }
 
@@ -353,36 +357,56 @@ impl Stencil {
     /// Every tap as flat arrays, built on first use (the generic paths need them; the fused
     /// kernel does not).
     pub fn tap_list(&self) -> &TapList {
+        self.taps.get_or_init(|| self.build_tap_list())
+    }
+
+    /// Every tap as flat arrays, built now and not kept (for a device kernel that uploads them).
+    pub fn build_tap_list(&self) -> TapList {
         self.assert_whole("the tap list");
-        self.taps.get_or_init(|| {
-            const BLOCK: usize = 512;
-            let n = self.num_queries;
-            let blocks: Vec<TapList> = (0..n.div_ceil(BLOCK))
-                .into_par_iter()
-                .map(|b| {
-                    let mut out = TapList { query: vec![], source: vec![], cell: vec![], weight: vec![] };
-                    for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
-                        for e in self.neighbors.range(i) {
-                            for (cell, w) in self.edge_taps(i, e).iter() {
-                                out.query.push(i as u32);
-                                out.source.push(self.neighbors.indices[e]);
-                                out.cell.push(cell);
-                                out.weight.push(w);
-                            }
+        const BLOCK: usize = 512;
+        let n = self.num_queries;
+        let blocks: Vec<TapList> = (0..n.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let mut out = TapList { query: vec![], source: vec![], cell: vec![], weight: vec![] };
+                for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                    for e in self.neighbors.range(i) {
+                        for (cell, w) in self.edge_taps(i, e).iter() {
+                            out.query.push(i as u32);
+                            out.source.push(self.neighbors.indices[e]);
+                            out.cell.push(cell);
+                            out.weight.push(w);
                         }
                     }
-                    out
-                })
-                .collect();
-            let mut all = TapList { query: vec![], source: vec![], cell: vec![], weight: vec![] };
-            for b in blocks {
-                all.query.extend(b.query);
-                all.source.extend(b.source);
-                all.cell.extend(b.cell);
-                all.weight.extend(b.weight);
-            }
-            all
-        })
+                }
+                out
+            })
+            .collect();
+        let mut all = TapList { query: vec![], source: vec![], cell: vec![], weight: vec![] };
+        for b in blocks {
+            all.query.extend(b.query);
+            all.source.extend(b.source);
+            all.cell.extend(b.cell);
+            all.weight.extend(b.weight);
+        }
+        all
+    }
+
+    /// Data derived from this stencil for one device (a GPU kernel's uploaded taps): the kept
+    /// entry of type `T` that `matches` accepts, else `build()`, kept while the stencil lives.
+    /// The stencil itself stays device-agnostic: it holds the entries without knowing them.
+    pub fn device_cache<T: Any + Send + Sync>(
+        &self,
+        matches: impl Fn(&T) -> bool,
+        build: impl FnOnce() -> T,
+    ) -> Arc<T> {
+        let mut cache = self.device_data.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(hit) = cache.iter().find_map(|a| a.clone().downcast::<T>().ok().filter(|t| matches(t))) {
+            return hit;
+        }
+        let entry = Arc::new(build());
+        cache.push(entry.clone());
+        entry
     }
 
     /// The edges grouped by data point, built on first use (a counting sort; gradients of the

@@ -1,12 +1,17 @@
 //! The fused CConv / ASCC op as a Burn backend extension: `fused_conv(features, kernel,
 //! stencil, kind)` runs [`crate::conv::fused::kernel`] in Rust with rayon on the host CPU backends'
-//! tensors (NdArray; Flex with `--features flex`), and its autodiff rule calls the kernel's two
-//! gradient functions (each only when its input needs a gradient). Other backends keep the
-//! generic tensor-op path ([`IndexMode`](crate::conv::stencil::IndexMode)).
+//! tensors (NdArray; Flex with `--features flex`), and CubeCL kernels on Burn's CubeCL backend
+//! (wgpu, with `--features wgpu`: `cube`). Its autodiff rule calls the two gradient ops (each
+//! only when its input needs a gradient). Other backends keep the generic tensor-op path
+//! ([`IndexMode`](crate::conv::IndexMode)).
 // NdArray is deprecated upstream; it is our default CPU backend (see README).
 #![allow(deprecated)]
 
 mod backward;
+#[cfg(feature = "wgpu")]
+mod cube;
+#[cfg(feature = "wgpu")]
+pub(crate) use cube::upload_taps;
 mod gemm;
 mod host;
 pub mod kernel;
@@ -22,7 +27,7 @@ use crate::conv::stencil::Stencil;
 
 /// Backends with the fused continuous convolution.
 #[allow(deprecated)]
-#[backend_extension(NdArray, Flex: cfg(feature = "flex"), Autodiff)]
+#[backend_extension(NdArray, Flex: cfg(feature = "flex"), Cube: cfg(feature = "wgpu"), Autodiff)]
 pub trait FusedConvBackend: Backend {
     /// `features` `[M, Cin]`, `kernel` `[K·Cin, Cout]` → `[N, Cout]` over `stencil`.
     fn fused_conv(
@@ -47,8 +52,8 @@ pub trait FusedConvBackend: Backend {
     ) -> FloatTensor<Self>;
 }
 
-/// The fused convolution on any device whose backend implements the extension (NdArray, and
-/// Flex with `--features flex`, with or without autodiff): `features` `[M, Cin]`, `kernel` `[K, Cin, Cout]` → `[N, Cout]`.
+/// The fused convolution on any device whose backend implements the extension (NdArray; Flex
+/// with `--features flex`; wgpu with `--features wgpu`; with or without autodiff): `features` `[M, Cin]`, `kernel` `[K, Cin, Cout]` → `[N, Cout]`.
 pub fn conv(features: Tensor<2>, kernel: Tensor<3>, stencil: Arc<Stencil>, kind: ConvKind) -> Tensor<2> {
     let [kv, cin, cout] = kernel.dims();
     let kernel = kernel.reshape([kv * cin, cout]);
