@@ -460,6 +460,32 @@ mod tests {
     use crate::neighbors::fixed_radius_search;
     use crate::testing::{rng, side_for, uniform};
 
+    /// A device entry is built once per key and found again; another key or type builds its own;
+    /// the uncached tap list equals the cached one.
+    #[test]
+    fn device_cache_builds_each_entry_once() {
+        let mut r = rng(4);
+        let pts = uniform(&mut r, 50, 3, side_for(50, 3, 0.1, 10.0));
+        let geom = FilterGeometry { kernel_size: [4, 4, 4], extent: 0.2, ..crate::testing::geometry_6() };
+        let st = Stencil::new(fixed_radius_search(&pts, &pts, 0.1, false).unwrap(), &geom, Window::Poly6);
+        let builds = std::cell::Cell::new(0);
+        let get = |key: u32| {
+            st.device_cache(
+                |v: &(u32, usize)| v.0 == key,
+                || {
+                    builds.set(builds.get() + 1);
+                    (key, builds.get())
+                },
+            )
+        };
+        assert_eq!(*get(1), (1, 1));
+        assert_eq!(*get(2), (2, 2));
+        assert_eq!(*get(1), (1, 1), "the first entry is found again, not rebuilt");
+        assert_eq!(*st.device_cache(|_: &String| true, || "other type".to_string()), "other type");
+        assert_eq!(builds.get(), 2);
+        assert_eq!(&st.build_tap_list(), st.tap_list());
+    }
+
     /// Taps of edge (i, j) as a sorted list of (cell, weight bits).
     fn taps_of(s: &Stencil, i: u32, j: u32) -> Vec<(u32, u32)> {
         let t = s.tap_list();
