@@ -78,6 +78,11 @@ pub struct Trainer {
     device: Device,
     /// Autodiff devices of the data-parallel workers (`[train] devices`); empty: `device`.
     worker_devices: Vec<Device>,
+    /// The data-parallel workers' thread pools, one per worker, which split this process's
+    /// threads between them (empty: 1 worker). A worker's kernels then run on its own cores:
+    /// inside the shared pool every worker's parallel loops waited on each other's
+    /// (docs/performance.md, *Training*).
+    worker_pools: Vec<rayon::ThreadPool>,
     /// The processes training together (MPI ranks), `None`: this one alone. Rank r takes the
     /// batch elements b with b mod R = r; rank 0 alone writes the log, validates and saves.
     group: Option<Arc<dyn Collective>>,
@@ -127,6 +132,24 @@ pub fn check_init(ck: &checkpoint::Loaded, cfg: &TrainConfig, path: &std::path::
 /// the same `[model]` but for the keys that do not change which parameters there are.
 pub fn check_average(ck: &checkpoint::Loaded, cfg: &TrainConfig, path: &std::path::Path) -> Result<()> {
     same_model(ck, cfg, path, "averaging", INIT_MAY_CHANGE)
+}
+
+/// One thread pool per data-parallel worker, `threads / workers` threads each (at least 1);
+/// none for a single worker, which runs in the caller's pool.
+fn worker_pools(workers: usize, threads: usize) -> Result<Vec<rayon::ThreadPool>> {
+    if workers <= 1 {
+        return Ok(Vec::new());
+    }
+    let each = (threads / workers).max(1);
+    (0..workers)
+        .map(|w| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(each)
+                .thread_name(move |i| format!("dmcf-worker{w}-{i}"))
+                .build()
+                .with_context(|| format!("the thread pool of training worker {w}"))
+        })
+        .collect()
 }
 
 /// The autodiff device of `[train] backend` (an error naming the config when that backend is
@@ -193,6 +216,7 @@ impl Trainer {
                     .map_err(|e| anyhow::anyhow!("{}: train.devices: {e}", cfg.file.display()))
             })
             .collect::<Result<Vec<_>>>()?;
+        let worker_pools = worker_pools(cfg.train.workers.min(cfg.train.batch), rayon::current_num_threads())?;
         let data = cfg.data.as_ref().context("the config has no [data] section")?;
         let g = cfg.model.gravity;
         let mut train = read_split(&data.dataset, "train", g)?;
@@ -243,7 +267,20 @@ impl Trainer {
                 archive_previous_run(&cfg.train.out)?;
             }
         }
-        Ok(Trainer { cfg, model, optim, step, best_valid, train, valid, device, worker_devices, group, stop: false })
+        Ok(Trainer {
+            cfg,
+            model,
+            optim,
+            step,
+            best_valid,
+            train,
+            valid,
+            device,
+            worker_devices,
+            worker_pools,
+            group,
+            stop: false,
+        })
     }
 
     /// Velocities per sample the network reads, C: the current one and the history (GNS's
@@ -427,8 +464,13 @@ impl Trainer {
                         };
                         let replica = this.model.clone().fork(dev);
                         let weights = &weights;
+                        let pool = this.worker_pools.get(w);
                         scope.spawn(move || {
-                            let (v, g, warm) = this.part_gradients(&replica, part, k, weights)?;
+                            let run = || this.part_gradients(&replica, part, k, weights);
+                            let (v, g, warm) = match pool {
+                                Some(p) => p.install(run)?,
+                                None => run()?,
+                            };
                             Ok((v, g.to_device(&this.device, &this.model), warm))
                         })
                     })
@@ -594,5 +636,26 @@ impl Trainer {
             checkpoint::save(&out.join("best.ckpt"), &self.meta(), &self.model, None)?;
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::worker_pools;
+
+    /// The workers split the threads: each pool has `threads / workers` of them (at least one),
+    /// a worker's parallel loops run on its own pool's threads, and one worker gets none.
+    #[test]
+    fn workers_split_the_threads() {
+        assert!(worker_pools(1, 4).unwrap().is_empty());
+        for (workers, threads, each) in [(2, 2, 1), (2, 5, 2), (3, 2, 1), (4, 16, 4)] {
+            let pools = worker_pools(workers, threads).unwrap();
+            assert_eq!(pools.len(), workers);
+            for (w, p) in pools.iter().enumerate() {
+                assert_eq!(p.current_num_threads(), each, "{workers} workers on {threads} threads");
+                let name = p.install(|| std::thread::current().name().map(str::to_owned)).unwrap_or_default();
+                assert!(name.starts_with(&format!("dmcf-worker{w}-")), "worker {w} ran on {name}");
+            }
+        }
     }
 }
