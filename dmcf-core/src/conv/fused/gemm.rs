@@ -9,6 +9,8 @@ pub trait Real:
     Copy + Default + PartialEq + Send + Sync + Add<Output = Self> + AddAssign + Mul<Output = Self> + 'static
 {
     fn from_f32(w: f32) -> Self;
+    /// `self · a + b` rounded once (one instruction where the caller is compiled with FMA).
+    fn mul_add(self, a: Self, b: Self) -> Self;
     /// `C = A·B + beta·C` with matrixmultiply's strided layout.
     ///
     /// # Safety
@@ -75,6 +77,10 @@ impl Real for f32 {
     fn from_f32(w: f32) -> Self {
         w
     }
+    #[inline(always)]
+    fn mul_add(self, a: f32, b: f32) -> f32 {
+        f32::mul_add(self, a, b)
+    }
     unsafe fn gemm_raw(
         m: usize,
         k: usize,
@@ -101,6 +107,10 @@ impl Real for f64 {
     #[inline]
     fn from_f32(w: f32) -> Self {
         w as f64
+    }
+    #[inline(always)]
+    fn mul_add(self, a: f64, b: f64) -> f64 {
+        f64::mul_add(self, a, b)
     }
     unsafe fn gemm_raw(
         m: usize,
@@ -187,5 +197,152 @@ pub(super) fn axpy<T: Real>(dst: &mut [T], w: T, src: &[T]) {
 pub(super) fn axpy_sum<T: Real>(dst: &mut [T], w: T, a: &[T], b: &[T]) {
     for ((d, &x), &y) in dst.iter_mut().zip(a).zip(b) {
         *d += w * (x + y);
+    }
+}
+
+/// `c = a·b` for row-major `a` `[m, k]`, `b` `[k, N]` and `c` `[m, N]`, with `N` small, read where
+/// they lie: `R` rows of `c` accumulate in registers over the whole `k` while `b`'s rows stream
+/// from cache, one fused multiply-add per term in `k` order (so every instruction set gives the
+/// same bits). It replaces a GEMM that packs `a` again before multiplying it, which for the
+/// im2col tiles cost as much as the multiply (docs/performance.md, *Row products*).
+#[inline(always)]
+fn rows_product<T: Real, const N: usize, const R: usize>(a: &[T], m: usize, k: usize, b: &[T], c: &mut [T]) {
+    let b = &b[..k * N];
+    let full = m / R * R;
+    for r0 in (0..full).step_by(R) {
+        let mut acc = [[T::default(); N]; R];
+        for (kk, brow) in b.chunks_exact(N).enumerate() {
+            for (r, accr) in acc.iter_mut().enumerate() {
+                let x = a[(r0 + r) * k + kk];
+                for (s, &w) in accr.iter_mut().zip(brow) {
+                    *s = x.mul_add(w, *s);
+                }
+            }
+        }
+        for (r, accr) in acc.iter().enumerate() {
+            c[(r0 + r) * N..][..N].copy_from_slice(accr);
+        }
+    }
+    for r in full..m {
+        let mut acc = [T::default(); N];
+        let ar = &a[r * k..][..k];
+        for (&x, brow) in ar.iter().zip(b.chunks_exact(N)) {
+            for (s, &w) in acc.iter_mut().zip(brow) {
+                *s = x.mul_add(w, *s);
+            }
+        }
+        c[r * N..][..N].copy_from_slice(&acc);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn rows_product_avx512<T: Real, const N: usize>(a: &[T], m: usize, k: usize, b: &[T], c: &mut [T]) {
+    // 32 vector registers: 8 rows of up to two 16-wide accumulators each.
+    rows_product::<T, N, 8>(a, m, k, b, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn rows_product_avx2<T: Real, const N: usize>(a: &[T], m: usize, k: usize, b: &[T], c: &mut [T]) {
+    // 16 vector registers: 3 rows of up to four 8-wide accumulators each.
+    rows_product::<T, N, 3>(a, m, k, b, c)
+}
+
+/// Whether [`matmul_rows`] takes its row product for `n` columns (not the packed GEMM).
+pub(super) fn has_row_product(n: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return matches!(n, 4 | 8 | 16 | 32)
+        && std::is_x86_feature_detected!("avx2")
+        && std::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = n;
+        false
+    }
+}
+
+/// `c = a·b` as [`matmul`] for row-major `a` `[m, k]` and `b` `[k, n]`, through [`rows_product`]
+/// where the CPU has FMA and `n` is one of 4, 8, 16 or 32 (the convolutions' output channels);
+/// through the packed GEMM otherwise.
+pub(super) fn matmul_rows<T: Real>(a: &[T], m: usize, k: usize, b: &[T], n: usize, c: &mut [T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let (avx512, fma) = (
+            std::is_x86_feature_detected!("avx512f"),
+            std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma"),
+        );
+        if fma && a.len() >= m * k && b.len() >= k * n && c.len() >= m * n {
+            macro_rules! go {
+                ($n:literal) => {{
+                    // SAFETY: the CPU has the features each variant is compiled with (checked
+                    // above), and the slices' lengths were checked against m, k and n.
+                    unsafe {
+                        if avx512 {
+                            rows_product_avx512::<T, $n>(a, m, k, b, c)
+                        } else {
+                            rows_product_avx2::<T, $n>(a, m, k, b, c)
+                        }
+                    }
+                    return;
+                }};
+            }
+            match n {
+                4 => go!(4),
+                8 => go!(8),
+                16 => go!(16),
+                32 => go!(32),
+                _ => {}
+            }
+        }
+    }
+    matmul(Mat::new(a, m, k), Mat::new(b, k, n), c, false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::rng;
+    use rand::Rng;
+
+    fn random<T: Real>(r: &mut impl Rng, n: usize) -> Vec<T> {
+        (0..n).map(|_| T::from_f32(r.gen_range(-1.0f32..1.0))).collect()
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        let scale = b.iter().fold(1e-30f64, |m, v| m.max(v.abs()));
+        a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
+    }
+
+    /// The row product equals the packed GEMM (f64, to round-off) for every unrolled width, with
+    /// remainder rows, and for a width it does not unroll (the GEMM itself).
+    #[test]
+    fn row_products_equal_the_gemm() {
+        let mut r = rng(31);
+        for n in [4, 8, 16, 32, 5] {
+            for (m, k) in [(1, 1), (5, 7), (13, 64), (40, 300)] {
+                let a: Vec<f64> = random(&mut r, m * k);
+                let b: Vec<f64> = random(&mut r, k * n);
+                let mut want = vec![0.0; m * n];
+                matmul(Mat::new(&a, m, k), Mat::new(&b, k, n), &mut want, false);
+                let mut got = vec![0.0; m * n];
+                matmul_rows(&a, m, k, &b, n, &mut got);
+                assert!(max_diff(&got, &want) < 1e-13, "n {n}, m {m}, k {k}: forward");
+            }
+        }
+    }
+
+    /// Rows in groups of 8 (AVX-512) and of 3 (AVX2) sum every output in the same order: the
+    /// same bits, so a result does not depend on the machine's vector width.
+    #[test]
+    fn row_groups_do_not_change_the_bits() {
+        let mut r = rng(32);
+        let (m, k) = (29, 130);
+        let a: Vec<f32> = random(&mut r, m * k);
+        let b: Vec<f32> = random(&mut r, k * 16);
+        let (mut c8, mut c3) = (vec![0.0f32; m * 16], vec![0.0f32; m * 16]);
+        rows_product::<f32, 16, 8>(&a, m, k, &b, &mut c8);
+        rows_product::<f32, 16, 3>(&a, m, k, &b, &mut c3);
+        assert!(c8.iter().zip(&c3).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 }

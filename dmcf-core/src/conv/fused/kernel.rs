@@ -27,7 +27,9 @@
 use rayon::prelude::*;
 
 pub use super::gemm::Real;
-use super::gemm::{axpy, axpy_sum, give_scratch, matmul, take_scratch, zeroed_scratch, Mat};
+use super::gemm::{
+    axpy, axpy_sum, give_scratch, has_row_product, matmul, matmul_rows, take_scratch, zeroed_scratch, Mat,
+};
 use crate::conv::layout::TapLayout;
 use crate::conv::stencil::Stencil;
 
@@ -315,9 +317,19 @@ fn from_transposed_kernel<T: Real>(wt: &[T], kv: usize, cin: usize, cout: usize)
     out
 }
 
+/// The layout of the forward pass: [`layout`], but im2col where `Cin ≤ 2·Cout` and its product
+/// runs without packing (`gemm::matmul_rows`: then its forward was as fast as the transposed
+/// one or faster, docs/performance.md, *Row products*). The gradients keep [`layout`].
+pub fn forward_layout(stencil: &Stencil, cin: usize, cout: usize) -> TapLayout {
+    match layout(stencil, cin, cout) {
+        TapLayout::Transposed if cin <= 2 * cout && has_row_product(cout) => TapLayout::Im2col,
+        l => l,
+    }
+}
+
 /// The layer: `f` `[M, Cin]`, `w` `[K·Cin, Cout]` → `[N, Cout]` (row-major).
 pub fn forward<T: Real>(stencil: &Stencil, f: &[T], w: &[T], cin: usize, cout: usize, kind: ConvKind) -> Vec<T> {
-    forward_in(layout(stencil, cin, cout), stencil, f, w, cin, cout, kind)
+    forward_in(forward_layout(stencil, cin, cout), stencil, f, w, cin, cout, kind)
 }
 
 /// [`forward`] in the given layout (both give the same result up to float rounding; the
@@ -354,7 +366,7 @@ pub fn forward_in<T: Real>(
                     for (li, row) in a.chunks_exact_mut(kc).enumerate() {
                         run_row!(avx2, fill_row, fill_row_avx2(part, f, cin, kind, start + li, row));
                     }
-                    matmul(Mat::new(&a, r, kc), Mat::new(w, kc, cout), ob, false);
+                    matmul_rows(&a, r, kc, w, cout, ob);
                     give_scratch(a);
                 });
             });
@@ -566,7 +578,9 @@ mod tests {
                 2 => [1, 8, 8],
                 _ => [4, 4, 4],
             };
-            for &(cin, cout) in &[(3usize, 5usize), (6, 2)] {
+            // 4 → 8 and 16 → 8: widths the row product unrolls (the second one's forward takes
+            // im2col, its gradients the transposed layout).
+            for &(cin, cout) in &[(3usize, 5usize), (6, 2), (4, 8), (16, 8)] {
                 for kind in [ConvKind::Plain, ConvKind::Ascc] {
                     let n = 300;
                     let rad = 0.1;
