@@ -302,16 +302,11 @@ pub(super) fn matmul_rows<T: Real>(a: &[T], m: usize, k: usize, b: &[T], n: usiz
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testing::rng;
+    use crate::testing::{normwise, rng};
     use rand::Rng;
 
     fn random<T: Real>(r: &mut impl Rng, n: usize) -> Vec<T> {
         (0..n).map(|_| T::from_f32(r.gen_range(-1.0f32..1.0))).collect()
-    }
-
-    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
-        let scale = b.iter().fold(1e-30f64, |m, v| m.max(v.abs()));
-        a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
     }
 
     /// The row product equals the packed GEMM (f64, to round-off) for every unrolled width, with
@@ -327,7 +322,7 @@ mod tests {
                 matmul(Mat::new(&a, m, k), Mat::new(&b, k, n), &mut want, false);
                 let mut got = vec![0.0; m * n];
                 matmul_rows(&a, m, k, &b, n, &mut got);
-                assert!(max_diff(&got, &want) < 1e-13, "n {n}, m {m}, k {k}: forward");
+                assert!(normwise(&got, &want) < 1e-13, "n {n}, m {m}, k {k}: forward");
             }
         }
     }
