@@ -22,7 +22,10 @@
 //! - transposed: `∂H[j, k·Cout ..] = Σ w · g_i` gathered per source over the reversed edge list
 //!   ([`Stencil::reverse`]), then `∂f = ∂H · W'ᵀ` and `∂W' = fᵀ ∂H`.
 //!
-//! Generic over `f32` / `f64` ([`Real`]); GEMMs by `matrixmultiply`.
+//! The forward takes im2col also where `Cin ≤ 2·Cout` when its product runs without packing
+//! ([`forward_layout`]). Generic over `f32` / `f64` ([`Real`]); the forward im2col product for
+//! `Cout` of 4, 8, 16 or 32 is the kernel's own (rows in registers, `gemm::matmul_rows`), every
+//! other GEMM `matrixmultiply`'s.
 
 use rayon::prelude::*;
 
