@@ -268,15 +268,13 @@ pub(super) fn has_row_product(n: usize) -> bool {
 pub(super) fn matmul_rows<T: Real>(a: &[T], m: usize, k: usize, b: &[T], n: usize, c: &mut [T]) {
     #[cfg(target_arch = "x86_64")]
     {
-        let (avx512, fma) = (
-            std::is_x86_feature_detected!("avx512f"),
-            std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma"),
-        );
-        if fma && a.len() >= m * k && b.len() >= k * n && c.len() >= m * n {
+        if has_row_product(n) && a.len() >= m * k && b.len() >= k * n && c.len() >= m * n {
+            let avx512 = std::is_x86_feature_detected!("avx512f");
             macro_rules! go {
                 ($n:literal) => {{
-                    // SAFETY: the CPU has the features each variant is compiled with (checked
-                    // above), and the slices' lengths were checked against m, k and n.
+                    // SAFETY: the CPU has the features each variant is compiled with (AVX2 and
+                    // FMA by `has_row_product`, AVX-512 above), and the slices' lengths were
+                    // checked against m, k and n.
                     unsafe {
                         if avx512 {
                             rows_product_avx512::<T, $n>(a, m, k, b, c)
