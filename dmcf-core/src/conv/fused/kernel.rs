@@ -679,6 +679,24 @@ mod tests {
         }
     }
 
+    /// The forward takes im2col for `Cin ≤ 2·Cout` where the row product runs, while the
+    /// gradients keep the transposed layout; with `Cin > 2·Cout` both stay transposed.
+    #[test]
+    fn forward_takes_im2col_where_the_row_product_runs() {
+        let mut r = rng(24);
+        let pts = uniform(&mut r, 300, 2, side_for(300, 2, 0.1, 14.0));
+        let st = Stencil::new(
+            fixed_radius_search(&pts, &pts, 0.1, false).unwrap(),
+            &geometry([1, 8, 8], 0.1),
+            Window::Poly6,
+        );
+        assert_eq!(layout(&st, 16, 8), TapLayout::Transposed);
+        let want = if has_row_product(8) { TapLayout::Im2col } else { TapLayout::Transposed };
+        assert_eq!(forward_layout(&st, 16, 8), want);
+        assert_eq!(forward_layout(&st, 24, 8), TapLayout::Transposed, "Cin > 2·Cout");
+        assert_eq!(forward_layout(&st, 12, 5), TapLayout::Transposed, "a width the row product does not unroll");
+    }
+
     /// An ASCC through the fused kernel sums to zero over the point set, for both layouts.
     #[test]
     fn fused_ascc_conserves_the_sum() {
