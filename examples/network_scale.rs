@@ -96,6 +96,8 @@ fn f32s(v: &[[f64; 3]]) -> Vec<[f32; 3]> {
 }
 
 fn main() -> anyhow::Result<()> {
+    // Products on the calling thread, split over rayon by the kernel (`dmcf_core::threads`).
+    dmcf_core::threads::single_threaded_gemm();
     let args = Args::parse();
     if args.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global()?;

@@ -74,6 +74,8 @@ fn time<T>(f: impl FnOnce() -> T) -> (f64, T) {
 }
 
 fn main() {
+    // Products on the calling thread, split over rayon by the kernel (`dmcf_core::threads`).
+    dmcf_core::threads::single_threaded_gemm();
     let args = Args::parse();
     if args.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global().unwrap();

@@ -75,6 +75,8 @@ fn values(n: usize, seed: u64) -> Vec<f32> {
 }
 
 fn main() {
+    // Products on the calling thread, split over rayon by the kernel (`dmcf_core::threads`).
+    dmcf_core::threads::single_threaded_gemm();
     let a = Args::parse();
     if a.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(a.threads).build_global().unwrap();

@@ -34,6 +34,7 @@ pub mod network;
 pub mod simulator;
 #[cfg(test)]
 pub(crate) mod testing;
+pub mod threads;
 pub mod voxel;
 
 pub use ascc::{ascc, Ascc, AsccConfig};

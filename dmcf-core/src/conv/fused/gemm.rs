@@ -4,6 +4,8 @@
 
 use std::ops::{Add, AddAssign, Mul};
 
+use rayon::prelude::*;
+
 /// Float element types the kernel runs in.
 pub trait Real:
     Copy + Default + PartialEq + Send + Sync + Add<Output = Self> + AddAssign + Mul<Output = Self> + 'static
@@ -138,32 +140,62 @@ impl Real for f64 {
 #[derive(Clone, Copy)]
 pub(super) struct Mat<'a, T> {
     pub(super) data: &'a [T],
-    /// Rows and columns of the stored (untransposed) matrix.
+    /// Rows and columns of the stored (untransposed) matrix, and its row stride.
     rows: usize,
     cols: usize,
+    stride: usize,
     transposed: bool,
 }
 
 impl<'a, T> Mat<'a, T> {
     pub(super) fn new(data: &'a [T], rows: usize, cols: usize) -> Self {
         assert!(data.len() >= rows * cols, "matrix {rows}×{cols} over {} elements", data.len());
-        Mat { data, rows, cols, transposed: false }
+        Mat { data, rows, cols, stride: cols, transposed: false }
     }
     pub(super) fn t(self) -> Self {
         Mat { transposed: !self.transposed, ..self }
     }
+    /// Rows `first..first + count` as read (stored columns where transposed).
+    fn rows_as_read(self, first: usize, count: usize) -> Self {
+        if self.transposed {
+            assert!(first + count <= self.cols, "columns {first}+{count} of {}", self.cols);
+            Mat { data: &self.data[first..], cols: count, ..self }
+        } else {
+            assert!(first + count <= self.rows, "rows {first}+{count} of {}", self.rows);
+            Mat { data: &self.data[first * self.stride..], rows: count, ..self }
+        }
+    }
     /// (rows, cols, row stride, col stride) as read.
     fn view(&self) -> (usize, usize, isize, isize) {
         if self.transposed {
-            (self.cols, self.rows, 1, self.cols as isize)
+            (self.cols, self.rows, 1, self.stride as isize)
         } else {
-            (self.rows, self.cols, self.cols as isize, 1)
+            (self.rows, self.cols, self.stride as isize, 1)
         }
     }
 }
 
-/// `c = a·b` (or `c += a·b` with `accumulate`), `c` row-major `[rows(a), cols(b)]`.
+/// `c = a·b` (or `c += a·b` with `accumulate`), `c` row-major `[rows(a), cols(b)]`, in row
+/// blocks over the current rayon pool (matrixmultiply itself runs on the calling thread,
+/// `crate::threads`), each of at least [`GEMM_TASK_MACS`] multiply-adds.
 pub(super) fn matmul<T: Real>(a: Mat<T>, b: Mat<T>, c: &mut [T], accumulate: bool) {
+    let (m, k, _, _) = a.view();
+    let n = b.view().1;
+    let rows = GEMM_TASK_MACS.div_ceil((k * n).max(1)).max(8);
+    let tasks = m.div_ceil(rows).min(4 * rayon::current_num_threads());
+    if tasks <= 1 || rayon::current_num_threads() == 1 {
+        return matmul_here(a, b, c, accumulate);
+    }
+    assert!(c.len() >= m * n, "output {m}×{n} over {} elements", c.len());
+    let rows = m.div_ceil(tasks);
+    c[..m * n].par_chunks_mut(rows * n).enumerate().for_each(|(t, cb)| {
+        let r = cb.len() / n;
+        matmul_here(a.rows_as_read(t * rows, r), b, cb, accumulate);
+    });
+}
+
+/// [`matmul`] on the calling thread only: for products inside a parallel loop's task.
+pub(super) fn matmul_here<T: Real>(a: Mat<T>, b: Mat<T>, c: &mut [T], accumulate: bool) {
     let (m, k, rsa, csa) = a.view();
     let (kb, n, rsb, csb) = b.view();
     assert_eq!(k, kb, "inner dimensions {k} and {kb} differ");
@@ -178,11 +210,15 @@ pub(super) fn matmul<T: Real>(a: Mat<T>, b: Mat<T>, c: &mut [T], accumulate: boo
         return;
     }
     let beta = if accumulate { T::from_f32(1.0) } else { T::default() };
-    // SAFETY: the views were checked against their slices' lengths above.
+    // SAFETY: the views were checked against their slices' lengths (`Mat::new`, `rows_as_read`).
     unsafe {
         T::gemm_raw(m, k, n, a.data.as_ptr(), rsa, csa, b.data.as_ptr(), rsb, csb, beta, c.as_mut_ptr(), n as isize, 1)
     }
 }
+
+/// Multiply-adds per rayon task of [`matmul`]: enough that a task's packing of `b` and its
+/// scheduling are a small share.
+const GEMM_TASK_MACS: usize = 1 << 21;
 
 /// `dst += w · src`.
 #[inline(always)]
@@ -322,6 +358,32 @@ mod tests {
                 matmul_rows(&a, m, k, &b, n, &mut got);
                 assert!(normwise(&got, &want) < 1e-13, "n {n}, m {m}, k {k}: forward");
             }
+        }
+    }
+
+    /// A product split over rayon's threads (row blocks of `c`) gives the bits of one product on
+    /// one thread, plain, with `a` read transposed (the kernel gradient's `Aᵀ g`) and
+    /// accumulating; and it is split (more than one task for these shapes).
+    #[test]
+    fn split_products_equal_one_product() {
+        let mut r = rng(32);
+        let pool = |t| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap();
+        let (one, four) = (pool(1), pool(4));
+        for (m, k, n, transposed) in [(1000usize, 300usize, 16usize, false), (2048, 500, 8, true), (3, 5, 2, false)] {
+            let a: Vec<f32> = random(&mut r, m * k);
+            let b: Vec<f32> = random(&mut r, k * n);
+            let c0: Vec<f32> = random(&mut r, m * n);
+            let run = |p: &rayon::ThreadPool, accumulate: bool| {
+                let mut c = c0.clone();
+                let am = if transposed { Mat::new(&a, k, m).t() } else { Mat::new(&a, m, k) };
+                p.install(|| matmul(am, Mat::new(&b, k, n), &mut c, accumulate));
+                c
+            };
+            for accumulate in [false, true] {
+                assert_eq!(run(&one, accumulate), run(&four, accumulate), "{m}×{k}×{n}, accumulate {accumulate}");
+            }
+            let tasks = m.div_ceil(GEMM_TASK_MACS.div_ceil(k * n).max(8));
+            assert_eq!(tasks > 1, m > 3, "{m}×{k}×{n}: {tasks} tasks");
         }
     }
 
