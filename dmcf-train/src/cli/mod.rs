@@ -3,6 +3,7 @@
 pub mod average;
 pub mod bench;
 pub mod compare;
+pub mod curves;
 pub mod demo;
 pub mod eval;
 pub mod generate;
@@ -89,6 +90,12 @@ pub enum Command {
     /// reference, on one scene; table, CSV/JSON and a Pareto plot.
     #[command(after_help = "Examples:\n  dmcf bench configs/quickstart.toml=runs/quickstart/best.ckpt --frames 200")]
     Bench(crate::diagnostics::bench::BenchArgs),
+    /// Learning curves of training runs (validation and training loss against the step) as
+    /// one PNG.
+    #[command(
+        after_help = "Examples:\n  dmcf curves runs/quickstart --out curves.png\n  dmcf curves experiments/equal-budget/runs/*-seed0 --out curves.png --loss-window 200"
+    )]
+    Curves(curves::CurvesArgs),
     /// Average the parameters of several checkpoints of one model into one checkpoint.
     #[command(
         after_help = "Examples:\n  dmcf average configs/column1d.toml runs/column1d/step9000.ckpt runs/column1d/step10000.ckpt --out avg.ckpt"
@@ -138,6 +145,7 @@ fn run_command(command: Command, group: Option<std::sync::Arc<dyn crate::cluster
         Command::Linearise(args) => linearise::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::Average(args) => average::run(&args),
+        Command::Curves(args) => curves::run(&args),
     }
 }
 

@@ -2,6 +2,7 @@
 //! frames written in the original format).
 
 pub mod baseline;
+pub mod curves;
 pub mod decomposed;
 pub mod picture;
 pub mod plot;
