@@ -54,3 +54,8 @@ link_ok=$([ -L "$tmp/link.json" ] && grep -q '"frames"' "$tmp/real.json" && echo
 printf '| … the link is still a link and its target holds the report | %s | |\n' "$link_ok"
 row '`inspect` of a file that is not zstd' "$dmcf" inspect Cargo.toml
 row '`train` of a config with a misspelt key' "$dmcf" train configs/quickstart.toml --set train.learning_rate=1
+row '`curves --loss-window 0`' "$dmcf" curves experiments/equal-budget/runs/ascc-paper-seed0 --out "$tmp/c.png" --loss-window 0
+row '`curves --size 100 600`' "$dmcf" curves experiments/equal-budget/runs/ascc-paper-seed0 --out "$tmp/c.png" --size 100 600
+row '`curves` of a file that is not a training log' "$dmcf" curves Cargo.toml --out "$tmp/c.png"
+echo old > "$tmp/kept.png"
+row '`curves --out` an existing file' "$dmcf" curves experiments/equal-budget/runs/ascc-paper-seed0 --out "$tmp/kept.png"

@@ -260,6 +260,45 @@ fn average_writes_the_mean_of_its_checkpoints() {
     assert!(!ok && stderr.contains("CHECKPOINTS"), "{stderr}");
 }
 
+/// `dmcf curves` draws the runs' logs into a PNG and names each run's best validation; it will
+/// not replace an existing file without `--force`, and a missing log, a zero window and a size
+/// too small are errors naming what is wrong.
+#[test]
+fn curves_plot_runs_and_keep_existing_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("ascc-seed0");
+    std::fs::create_dir(&run).unwrap();
+    let log: Vec<String> = (1..=300)
+        .map(|s| {
+            let v = if s % 100 == 0 { format!(",\"valid_mean_distance\":{}", 0.1 / s as f64) } else { String::new() };
+            format!("{{\"loss\":{},\"step\":{s}{v}}}", 1.0 + 1.0 / s as f64)
+        })
+        .collect();
+    std::fs::write(run.join("train.jsonl"), log.join("\n")).unwrap();
+    let (r, out) = (run.display().to_string(), tmp.path().join("c.png"));
+    let o = out.display().to_string();
+    let (ok, stdout, stderr) = dmcf(&["curves", &r, "--out", &o, "--loss-window", "10"]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("ascc-seed0: 300 steps logged, best validation 0.0003 m at step 300"), "{stdout}");
+    let png = std::fs::read(&out).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // An existing file stays unless --force.
+    let (ok, _, stderr) = dmcf(&["curves", &r, "--out", &o]);
+    assert!(!ok && stderr.contains("--force"), "{stderr}");
+    assert_eq!(std::fs::read(&out).unwrap(), png);
+    let (ok, _, stderr) = dmcf(&["curves", &r, "--out", &o, "--force", "--size", "800", "600"]);
+    assert!(ok, "{stderr}");
+    for (args, want) in [
+        (vec!["curves", "no-such-run", "--out", "x.png"], "no-such-run"),
+        (vec!["curves", &r, "--out", "x.png", "--loss-window", "0"], "--loss-window"),
+        (vec!["curves", &r, "--out", "x.png", "--size", "100", "600"], "--size"),
+    ] {
+        let (ok, _, stderr) = dmcf(&args);
+        assert!(!ok && stderr.contains(want), "{args:?}: {stderr}");
+    }
+    assert!(!std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("x.png").exists());
+}
+
 /// Bad numeric options are errors naming the option, never a panic or a table of zeros.
 #[test]
 fn bad_numbers_are_errors_naming_the_option() {
