@@ -256,7 +256,7 @@ mod tests {
             loss: (1..=2000).map(|s| (s, 1.0 + 1.0 / s as f64)).collect(),
         };
         let out = d.path().join("curves.png");
-        plot_curves(&out, &[c.clone()], 100, (640, 480)).unwrap();
+        plot_curves(&out, std::slice::from_ref(&c), 100, (640, 480)).unwrap();
         let img = image::open(&out).unwrap().to_rgb8();
         assert_eq!(img.dimensions(), (640, 480));
         assert!(img.pixels().any(|p| p.0 != [255, 255, 255]), "a blank plot");
