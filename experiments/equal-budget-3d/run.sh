@@ -27,12 +27,6 @@ if [ ${#arms[@]} -eq 0 ]; then
     arms+=("ascc-seed$seed" "nosym-seed$seed" "cconv-seed$seed")
   done
 fi
-for arm in "${arms[@]}"; do
-  seed="${arm##*-seed}"
-  sets=(--set "train.seed=$seed" --set "train.out=$here/runs/$arm")
-  for s in $(arm_sets "$arm"); do sets+=(--set "$s"); done
-  resume=()
-  [ -f "$here/runs/$arm/last.ckpt" ] && resume=(--resume)
-  echo "== $arm: ${sets[*]} ${resume[*]}"
-  "$dmcf" train "$here/liquid3d.toml" "${sets[@]}" "${resume[@]}"
-done
+# shellcheck source=../train_arms.sh
+source "$here/../train_arms.sh"
+train_arms "$here" liquid3d.toml "${arms[@]}"

@@ -29,12 +29,6 @@ if [ ${#arms[@]} -eq 0 ]; then
     arms+=("ascc-paper-seed$seed" "nosym-paper-seed$seed" "ascc-2lvl-seed$seed" "nosym-2lvl-seed$seed" "cconv-seed$seed" "gns-seed$seed")
   done
 fi
-for arm in "${arms[@]}"; do
-  seed="${arm##*-seed}"
-  sets=(--set "train.seed=$seed" --set "train.out=$here/runs/$arm")
-  for s in $(arm_sets "$arm"); do sets+=(--set "$s"); done
-  resume=()
-  [ -f "$here/runs/$arm/last.ckpt" ] && resume=(--resume)
-  echo "== $arm: ${sets[*]} ${resume[*]}"
-  "$dmcf" train "$here/obstacles2d.toml" "${sets[@]}" "${resume[@]}"
-done
+# shellcheck source=../train_arms.sh
+source "$here/../train_arms.sh"
+train_arms "$here" obstacles2d.toml "${arms[@]}"
