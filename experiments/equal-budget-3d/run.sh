@@ -10,23 +10,15 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 dmcf="${DMCF:-$here/../../target/release/dmcf}"
 
+# The `--set`s of an arm (`nosym-…` arms also get `model.variant=nosym`, train_arms.sh).
 arm_sets() {
   case "$1" in
     ascc-* | nosym-*) echo "model.radii=[0.1,0.2] model.strides=[1,2] model.channels=[[8],[16,8],[32,16],[32]] model.boundary_margin=0.8 model.rotation_normalisation=true model.use_acc=true" ;;
     cconv-*) echo "model.preset=dlf" ;;
     *) echo "unknown arm $1" >&2; exit 2 ;;
   esac
-  case "$1" in
-    nosym-*) echo "model.variant=nosym" ;;
-  esac
 }
 
-arms=("$@")
-if [ ${#arms[@]} -eq 0 ]; then
-  for seed in 0 1; do
-    arms+=("ascc-seed$seed" "nosym-seed$seed" "cconv-seed$seed")
-  done
-fi
 # shellcheck source=../train_arms.sh
 source "$here/../train_arms.sh"
-train_arms "$here" liquid3d.toml "${arms[@]}"
+train_arms "$here" liquid3d.toml "ascc nosym cconv" "$@"

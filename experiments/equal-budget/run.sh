@@ -10,6 +10,7 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 dmcf="${DMCF:-$here/../../target/release/dmcf}"
 
+# The `--set`s of an arm (`nosym-…` arms also get `model.variant=nosym`, train_arms.sh).
 arm_sets() {
   case "$1" in
     *-paper-*) echo "model.preset=obstacles2d" ;;
@@ -18,17 +19,8 @@ arm_sets() {
     gns-*) echo "model.preset=gns2d train.velocity_noise=0.12" ;;
     *) echo "unknown arm $1" >&2; exit 2 ;;
   esac
-  case "$1" in
-    nosym-*) echo "model.variant=nosym" ;;
-  esac
 }
 
-arms=("$@")
-if [ ${#arms[@]} -eq 0 ]; then
-  for seed in 0 1; do
-    arms+=("ascc-paper-seed$seed" "nosym-paper-seed$seed" "ascc-2lvl-seed$seed" "nosym-2lvl-seed$seed" "cconv-seed$seed" "gns-seed$seed")
-  done
-fi
 # shellcheck source=../train_arms.sh
 source "$here/../train_arms.sh"
-train_arms "$here" obstacles2d.toml "${arms[@]}"
+train_arms "$here" obstacles2d.toml "ascc-paper nosym-paper ascc-2lvl nosym-2lvl cconv gns" "$@"
