@@ -1,9 +1,6 @@
 //! The `dmcf` binary (see `dmcf --help`).
 fn main() -> std::process::ExitCode {
     restore_sigpipe();
-    // Before any thread or matrix product: matrixmultiply's products then run on the calling
-    // thread and the kernels' rayon pools alone share the cores (`dmcf_core::threads`).
-    dmcf_core::threads::single_threaded_gemm();
     match dmcf_train::cli::main() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

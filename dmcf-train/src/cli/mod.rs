@@ -106,6 +106,12 @@ pub enum Command {
 /// Parses the arguments and runs the subcommand.
 pub fn main() -> Result<()> {
     let cli = Cli::parse();
+    // Training runs data-parallel workers on the cores: matrixmultiply's own threads would make
+    // them wait on each other, so its products run on the calling thread and the kernel splits
+    // them over each worker's pool (`dmcf_core::threads`). Before any thread or product exists.
+    if matches!(cli.command, Command::Train(_)) {
+        dmcf_core::threads::single_threaded_gemm();
+    }
     // The commands that stop cleanly on Ctrl-C (the others are ended by it as usual).
     if matches!(cli.command, Command::Train(_) | Command::Rollout(_)) {
         crate::interrupt::install();

@@ -175,10 +175,20 @@ impl<'a, T> Mat<'a, T> {
     }
 }
 
-/// `c = a·b` (or `c += a·b` with `accumulate`), `c` row-major `[rows(a), cols(b)]`, in row
-/// blocks over the current rayon pool (matrixmultiply itself runs on the calling thread,
-/// `crate::threads`), each of at least [`GEMM_TASK_MACS`] multiply-adds.
+/// `c = a·b` (or `c += a·b` with `accumulate`), `c` row-major `[rows(a), cols(b)]`: split over
+/// rayon ([`matmul_split`]) where matrixmultiply runs on the calling thread
+/// (`crate::threads::gemm_on_calling_thread`), else one product on matrixmultiply's threads.
 pub(super) fn matmul<T: Real>(a: Mat<T>, b: Mat<T>, c: &mut [T], accumulate: bool) {
+    if crate::threads::gemm_on_calling_thread() {
+        matmul_split(a, b, c, accumulate)
+    } else {
+        matmul_here(a, b, c, accumulate)
+    }
+}
+
+/// [`matmul`] in row blocks over the current rayon pool, each of at least [`GEMM_TASK_MACS`]
+/// multiply-adds, each block on the thread that takes it.
+fn matmul_split<T: Real>(a: Mat<T>, b: Mat<T>, c: &mut [T], accumulate: bool) {
     let (m, k, _, _) = a.view();
     let n = b.view().1;
     let rows = GEMM_TASK_MACS.div_ceil((k * n).max(1)).max(8);
@@ -361,8 +371,8 @@ mod tests {
         }
     }
 
-    /// A product split over rayon's threads (row blocks of `c`) gives the bits of one product on
-    /// one thread, plain, with `a` read transposed (the kernel gradient's `Aᵀ g`) and
+    /// A product split over rayon's threads (row blocks of `c`, as `dmcf train` runs them) gives
+    /// the bits of one product on one thread, plain, with `a` read transposed (the kernel gradient's `Aᵀ g`) and
     /// accumulating; and it is split (more than one task for these shapes).
     #[test]
     fn split_products_equal_one_product() {
@@ -376,7 +386,7 @@ mod tests {
             let run = |p: &rayon::ThreadPool, accumulate: bool| {
                 let mut c = c0.clone();
                 let am = if transposed { Mat::new(&a, k, m).t() } else { Mat::new(&a, m, k) };
-                p.install(|| matmul(am, Mat::new(&b, k, n), &mut c, accumulate));
+                p.install(|| matmul_split(am, Mat::new(&b, k, n), &mut c, accumulate));
                 c
             };
             for accumulate in [false, true] {
